@@ -155,6 +155,12 @@ class MultiAgentVecEnv:
                 )
             if not np.all(np.isfinite(action)):
                 raise ValueError(f"action for agent {agent!r} contains NaN or infinity: {action}")
+        for agent, action, low, high in zip(self.agents, actions, self.action_lows, self.action_highs):
+            if np.any(action < low) or np.any(action > high):
+                raise ValueError(
+                    f"action for agent {agent!r} is outside the action space [{low.min()}, {high.max()}]: "
+                    f"min {np.min(action)}, max {np.max(action)}"
+                )
 
     def _reset_all(self, seed: int | None) -> list[np.ndarray]:
         raise NotImplementedError

@@ -270,11 +270,6 @@ if __name__ == "__main__":
     args = tyro.cli(Args)
     check_args(args)
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
-    writer = SummaryWriter(f"runs/{run_name}")
-    writer.add_text(
-        "hyperparameters",
-        "|param|value|\n|-|-|\n%s" % ("\n".join([f"|{key}|{value}|" for key, value in vars(args).items()])),
-    )
 
     # TRY NOT TO MODIFY: seeding
     random.seed(args.seed)
@@ -292,6 +287,12 @@ if __name__ == "__main__":
     n_agents = envs.n_agents
     obs_slices, action_slices = slices_of(envs.observation_sizes), slices_of(envs.action_sizes)
     joint_obs_size, joint_action_size = sum(envs.observation_sizes), sum(envs.action_sizes)
+    # the run folder is made only once the env exists, so a bad --env leaves nothing behind
+    writer = SummaryWriter(f"runs/{run_name}")
+    writer.add_text(
+        "hyperparameters",
+        "|param|value|\n|-|-|\n%s" % ("\n".join([f"|{key}|{value}|" for key, value in vars(args).items()])),
+    )
 
     actors = [Actor(o, a, args.hidden_dim).to(device) for o, a in zip(envs.observation_sizes, envs.action_sizes)]
     target_actors = [Actor(o, a, args.hidden_dim).to(device) for o, a in zip(envs.observation_sizes, envs.action_sizes)]
@@ -352,12 +353,12 @@ if __name__ == "__main__":
                 metrics = update(rb.sample(args.batch_size, rng), nets, optimizers, obs_slices, action_slices,
                                  args, update_index)
                 update_index += 1
-            if update_index > 0 and global_step // 1000 != (global_step + args.num_envs) // 1000:
-                for key, values in metrics.items():
-                    writer.add_scalar(f"losses/{key}", values.mean().item(), global_step)
-                    for j, agent in enumerate(envs.agents):
-                        writer.add_scalar(f"losses/{key}/{agent}", values[j].item(), global_step)
-                writer.add_scalar("charts/SPS", int(global_step / (time.time() - start_time)), global_step)
+                if update_index % 10 == 1:  # log every 10th update, starting with the first
+                    for key, values in metrics.items():
+                        writer.add_scalar(f"losses/{key}", values.mean().item(), global_step)
+                        for j, agent in enumerate(envs.agents):
+                            writer.add_scalar(f"losses/{key}/{agent}", values[j].item(), global_step)
+                    writer.add_scalar("charts/SPS", int(global_step / (time.time() - start_time)), global_step)
 
         if args.eval_interval and global_step + args.num_envs >= next_eval_step:
             next_eval_step += args.eval_interval

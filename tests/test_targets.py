@@ -1,0 +1,127 @@
+"""The target computations of the four scripts, on hand-made tensors."""
+
+import torch
+
+from cleanrl_marl import m2atd3, maddpg, mastd3, matd3
+
+GAMMA = 0.9
+# 3 agents, batch of 2
+REWARDS = torch.tensor([[1.0, 0.0], [0.5, -1.0], [2.0, 3.0]])
+TERMINATIONS = torch.tensor([[0.0, 1.0], [0.0, 0.0], [0.0, 1.0]])
+Q1 = torch.tensor([[10.0, 4.0], [2.0, 8.0], [6.0, 0.0]])
+Q2 = torch.tensor([[7.0, 5.0], [3.0, 1.0], [9.0, -2.0]])
+
+
+def test_maddpg_target_bootstraps_single_critic_and_stops_at_termination():
+    y = maddpg.maddpg_target(REWARDS, TERMINATIONS, Q1, GAMMA)
+    expected = torch.tensor([[1.0 + 0.9 * 10.0, 0.0], [0.5 + 0.9 * 2.0, -1.0 + 0.9 * 8.0], [2.0 + 0.9 * 6.0, 3.0]])
+    torch.testing.assert_close(y, expected)
+
+
+def test_matd3_target_uses_min_of_twins():
+    y = matd3.matd3_target(REWARDS, TERMINATIONS, Q1, Q2, GAMMA)
+    expected = torch.tensor([[1.0 + 0.9 * 7.0, 0.0], [0.5 + 0.9 * 2.0, -1.0 + 0.9 * 1.0], [2.0 + 0.9 * 6.0, 3.0]])
+    torch.testing.assert_close(y, expected)
+
+
+def test_m2atd3_alpha_one_equals_matd3():
+    y = m2atd3.m2atd3_target(REWARDS, TERMINATIONS, Q1, Q2, GAMMA, alpha=1.0)
+    torch.testing.assert_close(y, matd3.matd3_target(REWARDS, TERMINATIONS, Q1, Q2, GAMMA))
+
+
+def test_m2atd3_alpha_zero_equals_mean_of_every_agents_critic_one():
+    y = m2atd3.m2atd3_target(REWARDS, TERMINATIONS, Q1, Q2, GAMMA, alpha=0.0)
+    q_avg = torch.tensor([(10.0 + 2.0 + 6.0) / 3, (4.0 + 8.0 + 0.0) / 3])
+    expected = REWARDS + GAMMA * (1 - TERMINATIONS) * q_avg
+    torch.testing.assert_close(y, expected)
+
+
+def test_m2atd3_half_alpha_mixes_both():
+    y = m2atd3.m2atd3_target(REWARDS, TERMINATIONS, Q1, Q2, GAMMA, alpha=0.5)
+    # agent 1, sample 0: min(2, 3) = 2, Q_avg = 6
+    torch.testing.assert_close(y[1, 0], torch.tensor(0.5 + 0.9 * (0.5 * 2.0 + 0.5 * 6.0)))
+
+
+def test_mastd3_large_beta_tends_to_max_over_candidates():
+    torch.manual_seed(0)
+    q1, q2 = torch.randn(3, 4, 50), torch.randn(3, 4, 50)
+    zero = torch.zeros(3, 4)
+    y = mastd3.mastd3_target(zero, zero, q1, q2, 1.0, beta=1e4)
+    torch.testing.assert_close(y, torch.max(q1, q2).max(-1).values, atol=1e-3, rtol=0)
+
+
+def test_mastd3_small_beta_tends_to_mean_over_candidates():
+    torch.manual_seed(0)
+    q1, q2 = torch.randn(3, 4, 50), torch.randn(3, 4, 50)
+    zero = torch.zeros(3, 4)
+    y = mastd3.mastd3_target(zero, zero, q1, q2, 1.0, beta=1e-6)
+    torch.testing.assert_close(y, torch.max(q1, q2).mean(-1), atol=1e-4, rtol=0)
+
+
+def test_mastd3_scores_candidates_with_max_of_twins():
+    q1 = torch.tensor([[[1.0, 5.0]]])
+    q2 = torch.tensor([[[4.0, 2.0]]])
+    # beta = 0: plain mean of max(q1, q2) = (4 + 5) / 2
+    y = mastd3.mastd3_target(torch.zeros(1, 1), torch.zeros(1, 1), q1, q2, 1.0, beta=0.0)
+    torch.testing.assert_close(y, torch.tensor([[4.5]]))
+
+
+def test_mastd3_softmax_is_stable_for_huge_q_values():
+    q = torch.tensor([[[1e6, 1e6 - 1.0]]])
+    y = mastd3.mastd3_target(torch.zeros(1, 1), torch.zeros(1, 1), q, q, 1.0, beta=1.0)
+    assert torch.isfinite(y).all()
+    weight_of_best = 1.0 / (1.0 + torch.exp(torch.tensor(-1.0)))
+    torch.testing.assert_close(y, (weight_of_best * 1e6 + (1 - weight_of_best) * (1e6 - 1.0)).reshape(1, 1))
+
+
+def test_mastd3_candidates_vary_only_agent_i_action_and_stay_in_bounds():
+    torch.manual_seed(0)
+    action_slices = [slice(0, 3), slice(3, 8)]  # heterogeneous: speaker 3, listener 5
+    target = torch.rand(6, 8) * 1.8 - 0.9
+    candidates = mastd3.candidate_actions(target, action_slices, 50, noise=0.2, noise_clip=0.5)
+    assert candidates.shape == (2, 6, 50, 8)
+    for i, own in enumerate(action_slices):
+        for j, other in enumerate(action_slices):
+            block = candidates[i, :, :, other]
+            if i == j:
+                assert (block != target[:, None, other]).any()
+                assert (block - target[:, None, other]).abs().max() <= 0.5 + 1e-6
+            else:
+                torch.testing.assert_close(block, target[:, None, other].expand_as(block))
+    assert candidates.min() >= -1.0 and candidates.max() <= 1.0
+
+
+def test_smoothed_target_actions_noise_is_clipped_and_actions_bounded():
+    torch.manual_seed(0)
+    actions = torch.full((10_000, 2), 0.95)
+    smoothed = matd3.smoothed_target_actions(actions, policy_noise=0.2, noise_clip=0.5)
+    assert smoothed.max() <= 1.0 and smoothed.min() >= 0.95 - 0.5 - 1e-6
+    assert smoothed.std() > 0.05  # the noise is there
+    # the same smoothing is used by M2ATD3
+    assert m2atd3.smoothed_target_actions is not None
+
+
+def test_all_agents_critics_agree_with_separate_linear_layers():
+    torch.manual_seed(0)
+    critics = matd3.Critics(3, joint_obs_size=4, joint_action_size=2, hidden_dim=8)
+    obs, actions = torch.randn(3, 5, 4), torch.randn(3, 5, 2)
+    out = critics(obs, actions)
+    for i in range(3):
+        x = torch.cat([obs[i], actions[i]], -1)
+        for layer, last in ((critics.fc1, False), (critics.fc2, False), (critics.fc3, True)):
+            x = x @ layer.weight[i] + layer.bias[i]
+            x = x if last else torch.relu(x)
+        torch.testing.assert_close(out[i], x.squeeze(-1))
+
+
+def test_per_agent_gradient_clipping_matches_clipping_each_agent_alone():
+    torch.manual_seed(0)
+    critics = matd3.Critics(2, joint_obs_size=3, joint_action_size=1, hidden_dim=4)
+    out = critics(torch.randn(2, 7, 3), torch.randn(2, 7, 1))
+    (out[0].sum() * 100.0 + out[1].sum() * 1e-3).backward()
+    norms_before = torch.stack([p.grad.flatten(1).pow(2).sum(1) for p in critics.parameters()]).sum(0).sqrt()
+    matd3.clip_grad_norm_per_agent(critics, 0.5)
+    norms_after = torch.stack([p.grad.flatten(1).pow(2).sum(1) for p in critics.parameters()]).sum(0).sqrt()
+    assert norms_before[0] > 0.5 and norms_before[1] < 0.5
+    torch.testing.assert_close(norms_after[0], torch.tensor(0.5), rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(norms_after[1], norms_before[1])
