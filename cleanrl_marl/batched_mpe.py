@@ -96,16 +96,27 @@ def integrate(pos: np.ndarray, vel: np.ndarray, force: np.ndarray) -> None:
     vel += force * DT
 
 
-def norm(vectors: np.ndarray) -> np.ndarray:
-    """Euclidean length over the last axis (size 2); the same rounding as mpe2's
-    sqrt(sum(square(v))), without the overhead of a reduction over two numbers."""
+def squared_norm(vectors: np.ndarray) -> np.ndarray:
+    """x^2 + y^2 over the last axis (size 2): the same rounding as mpe2's
+    sum(square(v)), without the overhead of a numpy reduction over two numbers."""
     x, y = vectors[..., 0], vectors[..., 1]
-    return np.sqrt(x * x + y * y)
+    return x * x + y * y
+
+
+def norm(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean length over the last axis (size 2), rounded as mpe2's sqrt(sum(square(v)))."""
+    return np.sqrt(squared_norm(vectors))
 
 
 def pairwise_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Euclidean distances (E, A, B) between points a (E, A, 2) and b (E, B, 2)."""
     return norm(a[:, :, None, :] - b[:, None, :, :])
+
+
+def _require_positive_int(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return int(value)
 
 
 def _world_of(mpe2_env: Any) -> Any:
@@ -119,8 +130,9 @@ def _world_of(mpe2_env: Any) -> Any:
 class _BatchedMPE:
     """What both tasks share: validation, seeding, step counting and truncation.
 
-    Subclasses set the spaces in __init__ and implement `_sample_state`,
-    `_apply_actions` (physics of one step), `observations` and `_rewards`.
+    Subclasses set `agents` and the sizes before calling this __init__, and
+    implement `_allocate_state`, `_sample_state`, `_apply_actions` (physics of
+    one step), `observations`, `_rewards` and `_load_world`.
     """
 
     agents: list[str]
@@ -128,16 +140,13 @@ class _BatchedMPE:
     action_sizes: list[int]
 
     def __init__(self, num_envs: int, max_cycles: int) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1:
-            raise ValueError(f"max_cycles must be a positive integer, got {max_cycles!r}")
-        self.num_envs = int(num_envs)
-        self.max_cycles = int(max_cycles)
+        self.num_envs = _require_positive_int("num_envs", num_envs)
+        self.max_cycles = _require_positive_int("max_cycles", max_cycles)
         self.action_low = [np.zeros(size, dtype=np.float32) for size in self.action_sizes]
         self.action_high = [np.ones(size, dtype=np.float32) for size in self.action_sizes]
         self._rng = np.random.default_rng()
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._allocate_state()
         self._sample_state(np.ones(self.num_envs, dtype=bool))
 
     @property
@@ -214,6 +223,9 @@ class _BatchedMPE:
         raise ValueError(f"action of {name}: value {float(action[env, dim])} at env {env}, dim {dim} is outside [0, 1]")
 
     # Task-specific parts.
+    def _allocate_state(self) -> None:
+        raise NotImplementedError
+
     def _sample_state(self, mask: np.ndarray) -> None:
         raise NotImplementedError
 
@@ -249,11 +261,9 @@ class BatchedSimpleSpread(_BatchedMPE):
                  continuous_actions: bool = True) -> None:
         if not continuous_actions:
             raise ValueError("BatchedSimpleSpread supports continuous_actions=True only")
-        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
-            raise ValueError(f"N must be a positive integer, got {N!r}")
         if not 0.0 <= local_ratio <= 1.0:
             raise ValueError(f"local_ratio is a proportion in [0, 1], got {local_ratio!r}")
-        self.n = int(N)
+        self.n = _require_positive_int("N", N)
         self.local_ratio = float(local_ratio)
         self.agents = [f"agent_{i}" for i in range(self.n)]
         self.action_sizes = [MOVE_ACTION_SIZE] * self.n
@@ -261,10 +271,12 @@ class BatchedSimpleSpread(_BatchedMPE):
         # others[i] = indices of the agents other than i, in world order.
         self._others = np.array([[k for k in range(self.n) if k != i] for i in range(self.n)], dtype=np.intp)
         self._pairs = AgentPairs(self.n)
-        self.agent_pos = np.zeros((num_envs, self.n, 2))
-        self.agent_vel = np.zeros((num_envs, self.n, 2))
-        self.landmark_pos = np.zeros((num_envs, self.n, 2))
         super().__init__(num_envs, max_cycles)
+
+    def _allocate_state(self) -> None:
+        self.agent_pos = np.zeros((self.num_envs, self.n, 2))
+        self.agent_vel = np.zeros((self.num_envs, self.n, 2))
+        self.landmark_pos = np.zeros((self.num_envs, self.n, 2))
 
     def _sample_state(self, mask: np.ndarray) -> None:
         count = int(mask.sum())
@@ -326,15 +338,18 @@ class BatchedSimpleSpeakerListener(_BatchedMPE):
         self.agents = ["speaker_0", "listener_0"]
         self.action_sizes = [self.DIM_C, MOVE_ACTION_SIZE]
         self.observation_sizes = [3, 2 + 2 * self.NUM_LANDMARKS + self.DIM_C]
+        super().__init__(num_envs, max_cycles)
+
+    def _allocate_state(self) -> None:
+        num_envs = self.num_envs
         # The speaker's position is sampled (as in mpe2) but never observed or used.
         self.speaker_pos = np.zeros((num_envs, 2))
         self.listener_pos = np.zeros((num_envs, 2))
         self.listener_vel = np.zeros((num_envs, 2))
         self.landmark_pos = np.zeros((num_envs, self.NUM_LANDMARKS, 2))
         self.landmark_colors = np.zeros((num_envs, self.NUM_LANDMARKS, 3))
-        self.goal = np.zeros(num_envs, dtype=np.intp)
-        self.message = np.zeros((num_envs, self.DIM_C))  # speaker's state.c
-        super().__init__(num_envs, max_cycles)
+        self.goal = np.zeros(num_envs, dtype=np.intp)  # index of the listener's goal landmark
+        self.message = np.zeros((num_envs, self.DIM_C))  # the speaker's state.c
 
     def _sample_state(self, mask: np.ndarray) -> None:
         count = int(mask.sum())
@@ -355,7 +370,7 @@ class BatchedSimpleSpeakerListener(_BatchedMPE):
         return self.landmark_pos[np.arange(self.num_envs), self.goal]
 
     def _rewards(self) -> np.ndarray:
-        reward = -np.square(norm(self.listener_pos - self._goal_pos()))
+        reward = -squared_norm(self.listener_pos - self._goal_pos())
         return np.repeat(reward[:, None], self.num_agents, axis=1)
 
     def observations(self) -> list[np.ndarray]:

@@ -147,16 +147,18 @@ class MultiAgentVecEnv:
     def _check_actions(self, actions: list[np.ndarray]) -> None:
         if len(actions) != self.n_agents:
             raise ValueError(f"expected one action array per agent ({self.agents}), got {len(actions)}")
-        for agent, action, size in zip(self.agents, actions, self.action_sizes):
+        for agent, action, size, low, high in zip(
+            self.agents, actions, self.action_sizes, self.action_lows, self.action_highs
+        ):
             expected = (self.num_envs, size)
             if np.shape(action) != expected:
                 raise ValueError(
                     f"action for agent {agent!r} has shape {np.shape(action)}, expected {expected}"
                 )
-            if not np.all(np.isfinite(action)):
-                raise ValueError(f"action for agent {agent!r} contains NaN or infinity: {action}")
-        for agent, action, low, high in zip(self.agents, actions, self.action_lows, self.action_highs):
-            if np.any(action < low) or np.any(action > high):
+            # one pass each way: NaN fails both comparisons, so it lands in the error branch too
+            if not (np.all(action >= low) and np.all(action <= high)):
+                if not np.all(np.isfinite(action)):
+                    raise ValueError(f"action for agent {agent!r} contains NaN or infinity: {action}")
                 raise ValueError(
                     f"action for agent {agent!r} is outside the action space [{low.min()}, {high.max()}]: "
                     f"min {np.min(action)}, max {np.max(action)}"

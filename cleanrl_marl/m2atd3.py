@@ -341,14 +341,13 @@ if __name__ == "__main__":
         next_obs, rewards, terminations, truncations, infos = envs.step(
             to_env_actions([actions[:, s] for s in action_slices], envs)
         )
-        if "episodes" in infos:
+        if "episodes" in infos:  # the mean of the episodes that ended at this step (one per env copy at most)
             episodes = infos["episodes"]
-            for k in range(len(episodes)):
-                recent_returns.append(episodes.team_return[k])
-                writer.add_scalar("charts/episodic_return", episodes.team_return[k], global_step)
-                writer.add_scalar("charts/episodic_length", episodes.length[k], global_step)
-                for j, agent in enumerate(envs.agents):
-                    writer.add_scalar(f"charts/episodic_return/{agent}", episodes.agent_returns[k, j], global_step)
+            recent_returns.extend(episodes.team_return)
+            writer.add_scalar("charts/episodic_return", episodes.team_return.mean(), global_step)
+            writer.add_scalar("charts/episodic_length", episodes.length.mean(), global_step)
+            for j, agent in enumerate(envs.agents):
+                writer.add_scalar(f"charts/episodic_return/{agent}", episodes.agent_returns[:, j].mean(), global_step)
 
         # TRY NOT TO MODIFY: save data to replay buffer; the real last observation of finished episodes
         rb.add(joint_obs, np.concatenate(infos["final_observations"], 1), actions, rewards, terminations)

@@ -29,7 +29,7 @@ def crowd_spread_agents(mpe2_env, rng: np.random.Generator) -> None:
         agent.state.p_pos = centre + rng.uniform(-0.1, 0.1, 2)
 
 
-def run_side_by_side(task: str, seed: int, crowd: bool = False, **task_kwargs) -> dict[str, float]:
+def run_side_by_side(task: str, seed: int, crowd: bool = False, **task_kwargs) -> dict[str, int]:
     """Step NUM_ENVS mpe2 envs and one batched env with the same random actions for
     EPISODES full episodes; assert equality at every step; return a few statistics."""
     mpe2_envs = [make_mpe2(task, **task_kwargs) for _ in range(NUM_ENVS)]

@@ -55,7 +55,7 @@ def test_smoke_run_logs_expected_keys_and_saves_loadable_checkpoint(script, env,
     assert {f"losses/qf1_loss/{a}" for a in agents} <= keys
     assert any("hyperparameters" in tag for tag in events.Tags()["tensors"])
     returns = [e.value for e in events.Scalars("charts/episodic_return")]
-    assert len(returns) == 600 // 25 and all(np.isfinite(returns))
+    assert len(returns) == 600 // 25 // 2 and all(np.isfinite(returns))  # 2 copies end together
     assert "SPS" in stdout and "return(last 100 ep)" in stdout
 
     checkpoint_path = run_dir / f"{script}.cleanrl_model"
