@@ -120,6 +120,7 @@ class Critics(nn.Module):
 
     def __init__(self, n_agents: int, joint_obs_size: int, joint_action_size: int, hidden_dim: int):
         super().__init__()
+        self.joint_obs_size = joint_obs_size
         self.fc1 = AgentsLinear(n_agents, joint_obs_size + joint_action_size, hidden_dim)
         self.fc2 = AgentsLinear(n_agents, hidden_dim, hidden_dim)
         self.fc3 = AgentsLinear(n_agents, hidden_dim, 1)
@@ -129,6 +130,20 @@ class Critics(nn.Module):
         x = F.relu(self.fc1(x))
         x = F.relu(self.fc2(x))
         return self.fc3(x).squeeze(-1)
+
+    def candidates_forward(self, joint_obs, candidates):
+        """Q-values of K candidate joint actions per state: (n, B, obs), (n, B, K, act) -> (n, B, K).
+
+        Same result as `forward` on the state repeated K times, but the first layer's observation
+        part is computed once per state: with K = 50 this halves the cost of MASTD3's target.
+        """
+        n_agents, batch_size, k, action_size = candidates.shape
+        w_obs, w_actions = self.fc1.weight.split([self.joint_obs_size, action_size], dim=1)
+        from_obs = torch.baddbmm(self.fc1.bias, joint_obs, w_obs).unsqueeze(2)
+        from_actions = torch.bmm(candidates.reshape(n_agents, batch_size * k, action_size), w_actions)
+        x = F.relu_((from_obs + from_actions.view(n_agents, batch_size, k, -1)).view(n_agents, batch_size * k, -1))
+        x = F.relu_(self.fc2(x))
+        return self.fc3(x).view(n_agents, batch_size, k)
 
 
 class ReplayBuffer:
@@ -218,11 +233,9 @@ def update(batch, nets, optimizers, obs_slices, action_slices, args: Args, updat
     with torch.no_grad():
         candidates = candidate_actions(joint_actions_of(target_actors, next_obs, obs_slices), action_slices,
                                        args.num_candidates, args.policy_noise, args.noise_clip)
-        batch_size, k = next_obs.shape[0], args.num_candidates
-        next_obs_all = next_obs[None, :, None, :].expand(n_agents, -1, k, -1).reshape(n_agents, batch_size * k, -1)
-        candidates = candidates.reshape(n_agents, batch_size * k, -1)
-        candidate_q1 = qf1_target(next_obs_all, candidates).view(n_agents, batch_size, k)
-        candidate_q2 = qf2_target(next_obs_all, candidates).view(n_agents, batch_size, k)
+        next_obs_all = next_obs.expand(n_agents, -1, -1)
+        candidate_q1 = qf1_target.candidates_forward(next_obs_all, candidates)
+        candidate_q2 = qf2_target.candidates_forward(next_obs_all, candidates)
         target = mastd3_target(rewards, terminations, candidate_q1, candidate_q2, args.gamma, args.beta)
 
     obs_all, actions_all = obs.expand(n_agents, -1, -1), actions.expand(n_agents, -1, -1)

@@ -125,3 +125,13 @@ def test_per_agent_gradient_clipping_matches_clipping_each_agent_alone():
     assert norms_before[0] > 0.5 and norms_before[1] < 0.5
     torch.testing.assert_close(norms_after[0], torch.tensor(0.5), rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(norms_after[1], norms_before[1])
+
+
+def test_mastd3_candidates_forward_equals_forward_on_repeated_states():
+    torch.manual_seed(0)
+    critics = mastd3.Critics(3, joint_obs_size=6, joint_action_size=4, hidden_dim=8)
+    obs, candidates = torch.randn(3, 5, 6), torch.rand(3, 5, 7, 4) * 2 - 1
+    with torch.no_grad():
+        fast = critics.candidates_forward(obs, candidates)
+        plain = critics(obs[:, :, None, :].expand(-1, -1, 7, -1).reshape(3, 35, 6), candidates.reshape(3, 35, 4))
+    torch.testing.assert_close(fast, plain.view(3, 5, 7))
