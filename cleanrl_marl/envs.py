@@ -298,7 +298,7 @@ def make_env(
     seed: int | None = None,
     reward_mode: str | None = None,
     mpe_backend: str = "batched",
-    max_cycles: int = 25,
+    max_cycles: int | None = None,
     **env_kwargs: Any,
 ) -> MultiAgentVecEnv:
     """Make ``num_envs`` copies of the task ``env_id``, reset with ``seed``.
@@ -311,15 +311,19 @@ def make_env(
         reward_mode: "sum", "shared" or "individual" (see :data:`REWARD_MODES`); default per env id.
         mpe_backend: for the MPE ids, "batched" (numpy, all copies at once, tested equal to mpe2)
             or "mpe2" (mpe2's own PettingZoo env).
-        max_cycles: episode length of the MPE tasks.
+        max_cycles: episode length; ``None`` keeps the task's own (25 for the MPE tasks, the
+            scenario's for tank).
         env_kwargs: passed to the task's ``parallel_env``.
     """
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    if max_cycles is not None and max_cycles < 1:
+        raise ValueError(f"max_cycles must be >= 1, got {max_cycles}")
     reward_mode = reward_mode or DEFAULT_REWARD_MODE.get(env_id, "individual")
     if env_id in MPE_TASKS:
         if mpe_backend not in MPE_BACKENDS:
             raise ValueError(f"mpe_backend must be one of {MPE_BACKENDS}, got {mpe_backend!r}")
+        max_cycles = max_cycles or 25
         if mpe_backend == "batched" and not env_kwargs:
             envs: MultiAgentVecEnv = BatchedMPEVecEnv(env_id, num_envs, max_cycles, reward_mode)
         else:
@@ -331,6 +335,8 @@ def make_env(
             )
     elif env_id in TANK_TASKS:
         module = _import_task(TANK_TASKS[env_id], env_id)
+        if max_cycles is not None:
+            env_kwargs["max_cycles"] = max_cycles
         envs = PettingZooVecEnv(
             env_id, [lambda: module.parallel_env(**env_kwargs) for _ in range(num_envs)], reward_mode
         )
@@ -338,6 +344,8 @@ def make_env(
         module = _import_task(env_id, env_id)
         if not hasattr(module, "parallel_env"):
             raise ValueError(f"env module {env_id!r} has no parallel_env()")
+        if max_cycles is not None:
+            env_kwargs["max_cycles"] = max_cycles
         envs = PettingZooVecEnv(
             env_id, [lambda: module.parallel_env(**env_kwargs) for _ in range(num_envs)], reward_mode
         )

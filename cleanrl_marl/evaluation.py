@@ -72,6 +72,7 @@ def evaluate_checkpoint(
         seed=seed,
         reward_mode=run_args.get("reward_mode"),
         mpe_backend=run_args.get("mpe_backend", "batched"),
+        max_cycles=run_args.get("max_cycles"),
     )
     if envs.agents != list(checkpoint["agents"]):
         raise ValueError(f"checkpoint agents {checkpoint['agents']} do not match the env's agents {envs.agents}")

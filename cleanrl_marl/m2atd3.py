@@ -41,6 +41,8 @@ class Args:
     """for MPE ids: `batched` (numpy, all env copies at once, tested equal to mpe2) or `mpe2` (mpe2's own env)"""
     reward_mode: Optional[str] = None
     """`sum` (team reward), `shared` or `individual`; default per env (docs/envs.md)"""
+    max_cycles: Optional[int] = None
+    """episode length; default: the env's own (25 for the MPE tasks, the scenario's for tank)"""
     total_timesteps: int = 1_500_000
     """total env steps of the experiment, summed over the env copies (60,000 episodes of 25 steps)"""
     num_envs: int = 8
@@ -134,6 +136,11 @@ class ReplayBuffer:
 
     def __init__(self, capacity: int, joint_obs_size: int, joint_action_size: int, n_agents: int, device):
         self.capacity, self.device, self.size, self.pos = capacity, device, 0, 0
+        needed = capacity * 4 * (2 * joint_obs_size + joint_action_size + 2 * n_agents)
+        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        if needed > 0.8 * available:  # fail now with advice, not later with the OOM killer
+            raise MemoryError(f"a replay buffer of {capacity:,} transitions needs {needed / 2**30:.1f} GiB "
+                              f"of {available / 2**30:.1f} GiB RAM: lower --buffer-size")
         self.obs = np.zeros((capacity, joint_obs_size), dtype=np.float32)
         self.next_obs = np.zeros((capacity, joint_obs_size), dtype=np.float32)
         self.actions = np.zeros((capacity, joint_action_size), dtype=np.float32)
@@ -290,9 +297,10 @@ if __name__ == "__main__":
     device = torch.device("cuda" if torch.cuda.is_available() and args.cuda else "cpu")
 
     # env setup
-    envs = make_env(args.env, args.num_envs, seed=args.seed, reward_mode=args.reward_mode, mpe_backend=args.mpe_backend)
+    envs = make_env(args.env, args.num_envs, seed=args.seed, reward_mode=args.reward_mode,
+                    mpe_backend=args.mpe_backend, max_cycles=args.max_cycles)
     eval_envs = make_env(args.env, args.eval_episodes, seed=args.seed + 10_000, reward_mode=args.reward_mode,
-                         mpe_backend=args.mpe_backend)
+                         mpe_backend=args.mpe_backend, max_cycles=args.max_cycles)
     n_agents = envs.n_agents
     obs_slices, action_slices = slices_of(envs.observation_sizes), slices_of(envs.action_sizes)
     joint_obs_size, joint_action_size = sum(envs.observation_sizes), sum(envs.action_sizes)

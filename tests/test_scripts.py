@@ -17,6 +17,9 @@ from cleanrl_marl.evaluation import evaluate_checkpoint, load_checkpoint
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3"]
 MPE_ENVS = ["simple_spread", "simple_speaker_listener"]
+TANK_ENVS = ["tank_scoring", "tank_battle"]
+# tank: 40-step episodes and a small MLP on the flat observation; a smoke run, not training
+TANK_RUN = ["--max-cycles", "40", "--buffer-size", "700"]
 TINY_RUN = [
     "--total-timesteps", "600", "--learning-starts", "200", "--batch-size", "32", "--buffer-size", "1000",
     "--train-frequency", "50", "--eval-interval", "400", "--eval-episodes", "2", "--num-envs", "2",
@@ -43,19 +46,27 @@ def scalars(run_dir):
     return accumulator
 
 
-@pytest.mark.parametrize("env", MPE_ENVS)
+AGENTS = {
+    "simple_spread": ["agent_0", "agent_1", "agent_2"], "simple_speaker_listener": ["speaker_0", "listener_0"],
+    "tank_scoring": ["red_0", "red_1", "red_2"], "tank_battle": ["red_0", "red_1", "red_2"],
+}
+
+
+@pytest.mark.parametrize("env", MPE_ENVS + TANK_ENVS)
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_smoke_run_logs_expected_keys_and_saves_loadable_checkpoint(script, env, tmp_path):
-    run_dir, stdout = run_script(script, env, tmp_path, "--save-model")
+    run_dir, stdout = run_script(script, env, tmp_path, "--save-model", *(TANK_RUN if env in TANK_ENVS else []))
     events = scalars(run_dir)
     keys = set(events.Tags()["scalars"])
     assert EXPECTED_KEYS <= keys, EXPECTED_KEYS - keys
-    agents = ["agent_0", "agent_1", "agent_2"] if env == "simple_spread" else ["speaker_0", "listener_0"]
+    agents = AGENTS[env]
     assert {f"charts/episodic_return/{a}" for a in agents} <= keys
     assert {f"losses/qf1_loss/{a}" for a in agents} <= keys
     assert any("hyperparameters" in tag for tag in events.Tags()["tensors"])
     returns = [e.value for e in events.Scalars("charts/episodic_return")]
-    assert len(returns) == 600 // 25 // 2 and all(np.isfinite(returns))  # 2 copies end together
+    assert all(np.isfinite(returns))
+    if env in MPE_ENVS:
+        assert len(returns) == 600 // 25 // 2  # 2 copies end together
     assert "SPS" in stdout and "return(last 100 ep)" in stdout
 
     checkpoint_path = run_dir / f"{script}.cleanrl_model"
