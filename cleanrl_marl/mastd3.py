@@ -136,16 +136,20 @@ class Critics(nn.Module):
     def candidates_forward(self, joint_obs, candidates):
         """Q-values of K candidate joint actions per state: (n, B, obs), (n, B, K, act) -> (n, B, K).
 
-        Same result as `forward` on the state repeated K times, but the first layer's observation
-        part is computed once per state: with K = 50 this halves the cost of MASTD3's target.
+        Same result as `forward` on each state repeated K times, but faster: the first layer's
+        observation part is computed once per state (it does not depend on the candidate), and
+        each agent gets one large matmul per layer (about 2x faster than `baddbmm` at B * K rows).
         """
         n_agents, batch_size, k, action_size = candidates.shape
         w_obs, w_actions = self.fc1.weight.split([self.joint_obs_size, action_size], dim=1)
-        from_obs = torch.baddbmm(self.fc1.bias, joint_obs, w_obs).unsqueeze(2)
-        from_actions = torch.bmm(candidates.reshape(n_agents, batch_size * k, action_size), w_actions)
-        x = F.relu_((from_obs + from_actions.view(n_agents, batch_size, k, -1)).view(n_agents, batch_size * k, -1))
-        x = F.relu_(self.fc2(x))
-        return self.fc3(x).view(n_agents, batch_size, k)
+        q_values = []
+        for i in range(n_agents):
+            from_obs = torch.addmm(self.fc1.bias[i], joint_obs[i], w_obs[i])
+            x = candidates[i].reshape(batch_size * k, action_size) @ w_actions[i]
+            x = F.relu_(x.view(batch_size, k, -1) + from_obs[:, None, :]).view(batch_size * k, -1)
+            x = F.relu_(torch.addmm(self.fc2.bias[i], x, self.fc2.weight[i]))
+            q_values.append(torch.addmm(self.fc3.bias[i], x, self.fc3.weight[i]).view(batch_size, k))
+        return torch.stack(q_values)
 
 
 class ReplayBuffer:
