@@ -77,14 +77,17 @@ def test_smoke_run_logs_expected_keys_and_saves_loadable_checkpoint(script, env,
     assert len(episode_returns) == 3 and all(np.isfinite(episode_returns))
 
 
-def test_same_seed_same_first_episodes_different_seed_different(tmp_path):
+@pytest.mark.parametrize("num_envs", ["1", "2"])
+def test_same_seed_same_first_episodes_different_seed_different(num_envs, tmp_path):
     def episode_returns(seed, folder):
         folder.mkdir()
-        run_dir, _ = run_script("matd3", "simple_spread", folder, "--seed", str(seed), "--eval-interval", "0")
+        run_dir, _ = run_script("m2atd3", "simple_spread", folder, "--seed", str(seed), "--eval-interval", "0",
+                                "--num-envs", num_envs)
         return [e.value for e in scalars(run_dir).Scalars("charts/episodic_return")]
 
     first, again = episode_returns(7, tmp_path / "a"), episode_returns(7, tmp_path / "b")
     other = episode_returns(8, tmp_path / "c")
+    assert len(first) == 600 // 25 // int(num_envs)
     assert first == again  # includes episodes after learning started (step 200 of 600)
     assert first != other
 
