@@ -22,6 +22,7 @@ reward conventions and what the logged return means.
 from __future__ import annotations
 
 import importlib
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -51,6 +52,17 @@ DEFAULT_REWARD_MODE = {
 }
 
 MPE_BACKENDS = ("batched", "mpe2")
+
+# The scripts' defaults are the paper's MPE settings; these env ids change some of them.
+# Tank (paper Sec. 6.2): lr 5e-4, batch 512, 2x128 layers, 120,000 steps, 20 evaluation
+# episodes every 5,000 steps. The buffer, warm-up and update interval are not in the paper:
+# the buffer is sized for a laptop (each tank transition holds ~23k floats, docs/envs.md).
+_TANK_DEFAULTS = {
+    "total_timesteps": 120_000, "actor_learning_rate": 5e-4, "critic_learning_rate": 5e-4,
+    "batch_size": 512, "hidden_dim": 128, "buffer_size": 30_000, "learning_starts": 5_000,
+    "eval_interval": 5_000, "eval_episodes": 20,
+}
+ENV_DEFAULTS: dict[str, dict[str, Any]] = {"tank_scoring": _TANK_DEFAULTS, "tank_battle": _TANK_DEFAULTS}
 
 
 @dataclass
@@ -283,6 +295,23 @@ class PettingZooVecEnv(MultiAgentVecEnv):
     def close(self) -> None:
         for env in self._envs:
             env.close()
+
+
+def env_defaults(args_class: type, argv: list[str] | None = None):
+    """The script's ``Args`` with the defaults of the env that ``--env`` names in ``argv``.
+
+    Used as ``tyro.cli(Args, default=env_defaults(Args))``: ``--env tank_scoring`` then starts
+    from the paper's tank settings (``ENV_DEFAULTS``), and ``--env tank_scoring --help`` shows them.
+    Flags given on the command line still win.
+    """
+    argv = sys.argv[1:] if argv is None else argv
+    env_id = None
+    for i, token in enumerate(argv):
+        if token == "--env" and i + 1 < len(argv):
+            env_id = argv[i + 1]
+        elif token.startswith("--env="):
+            env_id = token.split("=", 1)[1]
+    return args_class(**ENV_DEFAULTS.get(env_id, {}))
 
 
 def _import_task(module_path: str, env_id: str):

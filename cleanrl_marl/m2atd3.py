@@ -14,7 +14,7 @@ import torch.nn.functional as F
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
-from cleanrl_marl.envs import make_env
+from cleanrl_marl.envs import env_defaults, make_env
 
 
 @dataclass
@@ -283,7 +283,7 @@ def check_args(args: Args):
 
 
 if __name__ == "__main__":
-    args = tyro.cli(Args)
+    args = tyro.cli(Args, default=env_defaults(Args))  # the paper's defaults for --env (envs.ENV_DEFAULTS)
     check_args(args)
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
 

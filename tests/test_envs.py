@@ -168,3 +168,14 @@ def test_reward_modes_are_validated():
     with pytest.raises(ValueError, match="reward_mode"):
         make_env("simple_spread", reward_mode="team")
     assert set(envs_module.DEFAULT_REWARD_MODE.values()) <= set(envs_module.REWARD_MODES)
+
+
+def test_env_defaults_follow_the_env_named_on_the_command_line():
+    from cleanrl_marl import m2atd3
+
+    mpe = envs_module.env_defaults(m2atd3.Args, ["--env", "simple_spread", "--seed", "3"])
+    tank = envs_module.env_defaults(m2atd3.Args, ["--seed", "3", "--env=tank_scoring"])
+    assert (mpe.batch_size, mpe.hidden_dim, mpe.actor_learning_rate) == (1024, 64, 0.01)
+    assert (tank.batch_size, tank.hidden_dim, tank.actor_learning_rate) == (512, 128, 5e-4)
+    assert tank.total_timesteps == 120_000 and tank.alpha == 0.5
+    assert envs_module.env_defaults(m2atd3.Args, []).batch_size == 1024
