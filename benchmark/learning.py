@@ -35,7 +35,9 @@ LAST_EPISODES = 1000
 
 
 def run_one(script: str, task: str, seed: int, steps: int, num_envs: int, extra: list[str]) -> dict:
-    workdir = RESULTS / "raw" / f"{task}__{script}__{seed}"
+    # one folder per configuration, so that benchmarks running side by side never share one
+    tag = "_".join([str(steps), *extra]).replace("-", "")
+    workdir = RESULTS / "raw" / f"{task}__{script}__{seed}__{tag}"
     workdir.mkdir(parents=True, exist_ok=True)
     command = [sys.executable, str(ROOT / "cleanrl_marl" / f"{script}.py"), "--env", task, "--seed", str(seed),
                "--total-timesteps", str(steps), "--num-envs", str(num_envs), "--eval-interval", "0",
