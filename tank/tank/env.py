@@ -1,0 +1,305 @@
+"""The PettingZoo ParallelEnv of the tank game, shared by the scoring and battle tasks."""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
+
+from .bots import DIFFICULTIES, ScriptedBot
+from .game import Game, apply_move_mask, masked_move
+from .observation import ObservationBuilder
+from .scenario import TEAM_NAMES, Scenario, load_scenario
+
+ACTION_SHAPE = (3,)
+
+
+class MoveMaskedBox(spaces.Box):
+    """The tank action space, ``Box(-1, 1, (3,))``, whose ``sample(mask)`` takes the move mask
+    of ``infos[agent]["action_mask"]`` (up, right, down, left; 1 = free) and zeroes the move
+    component pointing into a blocked direction. PettingZoo's test helpers pass that mask."""
+
+    def sample(self, mask: Any = None, probability: Any = None) -> np.ndarray:
+        action = super().sample(probability=probability)
+        if mask is None:
+            return action
+        return apply_move_mask(action, np.asarray(mask))
+
+
+class TankEnv(ParallelEnv):
+    """Tanks on a tile map, as a PettingZoo ParallelEnv.
+
+    Args:
+        scenario: path of a scenario workbook, or a loaded :class:`Scenario`.
+        controlled_teams: team names whose tanks are agents; the other team's tanks are
+            driven by the built-in :class:`ScriptedBot`.
+        bot_difficulty: ``"easy"`` or ``"hard"``, for the bot-driven tanks.
+        apply_action_mask: zero the move component that points into a wall, base or the
+            map edge before the game sees the action (the paper's action mask).
+        max_cycles: episode length in steps; overrides the rules sheet's ``max_steps``.
+        render_mode: ``None``, ``"human"`` or ``"rgb_array"``.
+        task_name: the ``metadata["name"]``.
+    """
+
+    metadata = {
+        "name": "tank_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 8,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        scenario: str | Path | Scenario,
+        *,
+        controlled_teams: tuple[str, ...] | list[str] | str = ("red",),
+        bot_difficulty: str = "easy",
+        apply_action_mask: bool = False,
+        max_cycles: int | None = None,
+        render_mode: str | None = None,
+        task_name: str = "tank_v0",
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if bot_difficulty not in DIFFICULTIES:
+            raise ValueError(f"bot_difficulty must be one of {DIFFICULTIES}, got {bot_difficulty!r}")
+        if not isinstance(scenario, Scenario):
+            scenario = load_scenario(scenario)
+        if max_cycles is not None:
+            if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1:
+                raise ValueError(f"max_cycles must be a positive whole number, got {max_cycles!r}")
+            scenario = scenario.replace_rules(max_steps=int(max_cycles))
+        self.scenario = scenario
+        self.metadata = {**TankEnv.metadata, "name": task_name}
+        self.render_mode = render_mode
+        self.apply_action_mask = bool(apply_action_mask)
+        self.bot_difficulty = bot_difficulty
+        self.controlled_teams = self._team_ids(controlled_teams)
+
+        self.game = Game(scenario)
+        self._observations = ObservationBuilder(scenario)
+        self.observation_layout = self._observations.layout
+        # tank names and order follow Game: red tanks, then blue, in map reading order
+        tanks = [(f"{TEAM_NAMES[team]}_{k}", team) for team in (0, 1) for k in range(len(scenario.spawns[team]))]
+        controlled = [i for i, (_, team) in enumerate(tanks) if team in self.controlled_teams]
+        self._index = {tanks[i][0]: i for i in controlled}
+        self.possible_agents = list(self._index)
+        self._bot_tanks = [i for i in range(len(tanks)) if i not in controlled]
+        self._observation_space = spaces.Box(-1.0, 1.0, (self.observation_layout.size,), np.float32)
+        self._action_space = MoveMaskedBox(-1.0, 1.0, ACTION_SHAPE, np.float32)
+        self.state_space = spaces.Box(-1.0, 1.0, (self._observations.state_size,), np.float32)
+        self._commands = [[0.0, 0.0, 0.0] for _ in range(self.game.n_tanks)]  # rows of dead tanks are ignored
+        self._rows_cache: dict[tuple[str, ...], tuple[list[int], bool]] = {}
+        self._bot: ScriptedBot | None = None
+        self._renderer = None
+        self.agents: list[str] = []
+
+    def _team_ids(self, teams: Any) -> tuple[int, ...]:
+        if isinstance(teams, str):
+            teams = (teams,)
+        ids = []
+        for team in teams:
+            if team not in TEAM_NAMES:
+                raise ValueError(f"controlled_teams: unknown team {team!r} (teams are {TEAM_NAMES})")
+            if not self.scenario.spawns[TEAM_NAMES.index(team)]:
+                raise ValueError(f"controlled_teams: team {team!r} has no tanks in scenario {self.scenario.name!r}")
+            ids.append(TEAM_NAMES.index(team))
+        if not ids:
+            raise ValueError("controlled_teams must name at least one team")
+        return tuple(sorted(set(ids)))
+
+    # ------------------------------------------------------------------ spaces
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._index:
+            raise ValueError(f"unknown agent {agent!r}; this env's agents are {self.possible_agents}")
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        return self._observation_space
+
+    def action_space(self, agent: str) -> MoveMaskedBox:
+        self._check_agent(agent)
+        return self._action_space
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None or not hasattr(self, "_np_random"):
+            self._np_random, _ = seeding.np_random(seed)
+        game = self.game
+        game.reset(self._np_random)
+        self._bot = ScriptedBot(self.bot_difficulty, seed=int(self._np_random.integers(2**32)))
+        self.agents = list(self.possible_agents)
+        rows, _ = self._rows_of(self.agents)
+        observations = dict(zip(self.agents, self._observations.observe(game, rows)))
+        infos = {agent: {"action_mask": mask} for agent, mask in zip(self.agents, game.move_masks(rows))}
+        if self.render_mode == "human":
+            self.render()
+        return observations, infos
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called with no live agents: call reset() (first, or after the episode's end)")
+        game, agents = self.game, self.agents
+        rows, first_tanks = self._rows_of(agents)
+        tank_rewards = game.step(self._tank_commands(actions, agents, rows))
+
+        over, truncated = game.over, game.truncated
+        observations = dict(zip(agents, self._observations.observe(game, rows)))
+        if first_tanks:  # the agents are tanks 0, 1, ...: rewards line up
+            rewards = dict(zip(agents, tank_rewards))
+        else:
+            rewards = {agent: tank_rewards[i] for agent, i in zip(agents, rows)}
+        if game.tank_destroyed:
+            tanks = game.tanks
+            terminations = {agent: over or not tanks[i].alive for agent, i in zip(agents, rows)}
+            truncations = {agent: truncated and not terminations[agent] for agent in agents}
+        else:  # every agent's tank is alive (the dead left env.agents when they died)
+            terminations = dict.fromkeys(agents, over)
+            truncations = dict.fromkeys(agents, truncated and not over)
+        infos = {agent: {"action_mask": mask} for agent, mask in zip(agents, game.move_masks(rows))}
+        if over or truncated or game.tank_destroyed:
+            self.agents = [agent for agent in agents if not (terminations[agent] or truncations[agent])]
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _rows_of(self, agents: list[str]) -> tuple[list[int], bool]:
+        """Tank indices of ``agents``, and whether they are tanks 0, 1, ... in order (cached:
+        the agent list changes only when tanks die)."""
+        key = tuple(agents)
+        cached = self._rows_cache.get(key)
+        if cached is None:
+            rows = [self._index[agent] for agent in agents]
+            cached = self._rows_cache[key] = (rows, rows == list(range(len(rows))))
+        return cached
+
+    def _tank_commands(self, actions: dict[str, Any], agents: list[str], rows: list[int]) -> list:
+        """Every tank's [move_x, move_y, shoot] as python floats, in tank order: the agents'
+        checked actions (masked with ``apply_action_mask``) and the bot's decisions."""
+        agent_actions = self._stack_actions(actions, agents).tolist()
+        game = self.game
+        if len(rows) == game.n_tanks:
+            commands = agent_actions  # every tank is a live agent, in tank order
+        else:
+            commands = self._commands
+            for i, action in zip(rows, agent_actions):
+                commands[i] = action
+        if self.apply_action_mask:
+            for i in rows:
+                move_x, move_y, shoot = commands[i]
+                commands[i] = [*masked_move(move_x, move_y, game.free_directions(game.tanks[i])), shoot]
+        for i in self._bot_tanks:
+            commands[i] = self._bot.command(game, i)
+        return commands
+
+    def _stack_actions(self, actions: dict[str, Any], agents: list[str]) -> np.ndarray:
+        """The agents' actions as one float32 (len(agents), 3) array; raise naming the agent on bad input."""
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        if len(actions) != len(agents) or not all(agent in actions for agent in agents):
+            self._raise_agent_mismatch(actions)
+        try:
+            stacked = np.array([actions[agent] for agent in agents], dtype=np.float32)
+        except (ValueError, TypeError):
+            stacked = None  # ragged or not numeric: find the culprit below
+        if stacked is None or stacked.shape != (len(agents), *ACTION_SHAPE) or not _within_unit_box(stacked):
+            for agent in agents:
+                self._check_action(agent, actions[agent])
+        return stacked
+
+    @staticmethod
+    def _check_action(agent: str, action: Any) -> None:
+        try:
+            action = np.asarray(action, dtype=np.float32)
+        except (ValueError, TypeError):
+            raise ValueError(f"action of agent {agent!r} is not a numeric array: {action!r}") from None
+        if action.shape != ACTION_SHAPE:
+            raise ValueError(f"action of agent {agent!r} must have shape {ACTION_SHAPE}, got {action.shape}")
+        if not np.isfinite(action).all():
+            raise ValueError(f"action of agent {agent!r} is not finite: {action}")
+        if np.abs(action).max() > 1.0:
+            raise ValueError(f"action of agent {agent!r} is outside the action space [-1, 1]: {action}")
+
+    def _raise_agent_mismatch(self, actions: dict[str, Any]) -> None:
+        for agent in actions:
+            if agent not in self._index:
+                raise ValueError(f"action for unknown agent {agent!r}; this env's agents are {self.possible_agents}")
+            if agent not in self.agents:
+                raise ValueError(f"action for agent {agent!r}, which is no longer active (destroyed or episode over)")
+        missing = [agent for agent in self.agents if agent not in actions]
+        raise ValueError(f"missing actions for agents {missing}; every agent in env.agents must act")
+
+    def state(self) -> np.ndarray:
+        """The whole map and every unit (see :meth:`ObservationBuilder.state`)."""
+        return self._observations.state(self.game)
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode='human' or 'rgb_array'")
+            return None
+        if not hasattr(self, "_np_random"):  # set by the first reset()
+            raise RuntimeError("render() called before reset(): there is no game to draw yet")
+        if self._renderer is None:
+            from .rendering import Renderer  # pygame is imported only when rendering
+
+            self._renderer = Renderer()
+        if self.render_mode == "rgb_array":
+            return self._renderer.draw(self.game)
+        self._renderer.show(self.game, self.metadata["render_fps"])
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _within_unit_box(values: np.ndarray) -> bool:
+    """True when every value is finite and in [-1, 1]."""
+    flat = values.ravel().tolist()  # python builtins beat numpy reductions on a few values
+    # a NaN or infinity makes the sum non-finite (float32 values cannot overflow a float64 sum)
+    return math.isfinite(sum(flat)) and min(flat) >= -1.0 and max(flat) <= 1.0
+
+
+def shipped_scenario(file_name: str) -> Path:
+    """Path of a scenario workbook shipped in ``tank/scenarios``."""
+    return Path(str(resources.files("tank") / "scenarios" / file_name))
+
+
+def make_task(task_name: str, scenario_file: str, **defaults: Any):
+    """The PettingZoo factories of a task module: ``(parallel_env, raw_env, env)``.
+
+    ``parallel_env(**kwargs)`` builds a :class:`TankEnv` on the shipped ``scenario_file``
+    (or ``scenario=`` a path) with ``defaults`` for unset options; ``raw_env`` is its AEC
+    form and ``env`` the AEC form with PettingZoo's order-enforcing wrapper.
+    """
+
+    def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> TankEnv:
+        options = {**defaults, **kwargs}
+        if scenario is None:
+            scenario = shipped_scenario(scenario_file)
+        return TankEnv(scenario, task_name=task_name, **options)
+
+    class raw_env(parallel_to_aec_wrapper):  # noqa: N801 (PettingZoo's name)
+        """The AEC form of the task (``parallel_to_aec`` of its parallel env)."""
+
+        def __init__(self, **kwargs: Any):
+            super().__init__(parallel_env(**kwargs))
+
+    def env(**kwargs: Any) -> OrderEnforcingWrapper:
+        return OrderEnforcingWrapper(raw_env(**kwargs))
+
+    parallel_env.__doc__ = f"The {task_name} task as a PettingZoo ParallelEnv; options: see TankEnv."
+    env.__doc__ = f"The {task_name} task as a PettingZoo AEC env; options: see TankEnv."
+    raw_env.__name__ = raw_env.__qualname__ = "raw_env"
+    return parallel_env, raw_env, env

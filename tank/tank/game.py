@@ -1,0 +1,518 @@
+"""The tank game rules: movement, shooting, bullets, damage, bricks, scoring points, outcome.
+
+Everything is tile based. One call of :meth:`Game.step` is one environment step:
+
+1. every live tank turns to its commanded direction and, if its move timer allows,
+   moves one tile (moves are simultaneous: a tank never enters a tile that holds a tank
+   at the start of the step, and two tanks that want the same tile both stay);
+2. a tank standing on an active scoring point collects it (the point respawns);
+3. tanks that fire (and are not cooling down) create a bullet on their own tile; the
+   fire and move timers count down;
+4. every bullet flies ``bullet_speed`` tiles, one tile at a time, and stops at the first
+   stone, brick (which it destroys), tank or base; opposing bullets that meet destroy
+   each other (rule ``bullets_collide``);
+5. the step counter advances and the outcome is checked.
+
+The game keeps, besides the unit objects, padded binary occupancy layers as each team
+sees them (``views``), which the observations slice (see :mod:`tank.observation`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .scenario import BRICK, EMPTY, STONE, TEAM_NAMES, Scenario
+
+UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
+ROW_STEP = (-1, 0, 1, 0)  # per facing
+COL_STEP = (0, 1, 0, -1)
+DEAD_ZONE = 0.3
+
+# channels of Game.views[team]: stone, brick, friendly units, enemy units, friendly bullets, enemy bullets
+STONE_LAYER, BRICK_LAYER, UNIT_LAYER, BULLET_LAYER = 0, 1, 2, 4  # unit/bullet layers: + 0 friendly, + 1 enemy
+N_LAYERS = 6
+
+
+def action_direction(move_x: float, move_y: float) -> int | None:
+    """The move direction of a joystick action, or None inside the dead zone.
+
+    The axis with the larger absolute value wins (a tie goes to the horizontal axis);
+    move_y > 0 is up.
+    """
+    ax, ay = abs(move_x), abs(move_y)
+    if ax < DEAD_ZONE and ay < DEAD_ZONE:
+        return None
+    if ax >= ay:
+        return RIGHT if move_x > 0 else LEFT
+    return UP if move_y > 0 else DOWN
+
+
+class Tank:
+    """A tank (read-only for everything outside :class:`Game`)."""
+
+    __slots__ = (
+        "index", "agent", "team", "row", "col", "facing", "hp", "max_hp", "alive",
+        "cooldown", "move_wait", "unit",
+    )
+
+    def __init__(self, index, agent, team, row, col, facing, unit):
+        self.index, self.agent, self.team = index, agent, team
+        self.row, self.col, self.facing = row, col, facing
+        self.unit = unit
+        self.hp = self.max_hp = float(unit.hp)
+        self.alive = True
+        self.cooldown = 0  # steps until it may fire again (0 = ready)
+        self.move_wait = 0  # steps until it may move again (0 = may move)
+
+    def __repr__(self):
+        return f"Tank({self.agent} at {self.row},{self.col} facing {self.facing} hp {self.hp})"
+
+
+class Base:
+    """A team's base: immobile, destroyed when its HP reaches 0."""
+
+    __slots__ = ("team", "row", "col", "hp", "max_hp", "alive")
+
+    def __init__(self, team, row, col, unit):
+        self.team, self.row, self.col = team, row, col
+        self.hp = self.max_hp = float(unit.hp)
+        self.alive = True
+
+    def __repr__(self):
+        return f"Base({TEAM_NAMES[self.team]} at {self.row},{self.col} hp {self.hp})"
+
+
+class Bullet:
+    """A bullet in flight."""
+
+    __slots__ = ("team", "owner", "row", "col", "facing", "speed", "damage", "alive", "prev_row", "prev_col")
+
+    def __init__(self, tank: Tank):
+        self.team, self.owner = tank.team, tank.index
+        self.row, self.col, self.facing = tank.row, tank.col, tank.facing
+        self.prev_row, self.prev_col = tank.row, tank.col
+        self.speed, self.damage = tank.unit.bullet_speed, tank.unit.bullet_damage
+        self.alive = True
+
+    def __repr__(self):
+        return f"Bullet({TEAM_NAMES[self.team]} at {self.row},{self.col} facing {self.facing})"
+
+
+class Game:
+    """The live game of one scenario. Call :meth:`reset` before :meth:`step`.
+
+    ``pad`` is the width of the border around ``views`` (half the observation window),
+    so that a window centred on any tile is a plain slice. ``views[t]`` holds the layers
+    as team ``t`` sees them (friendly channels first), so no observation reorders channels;
+    ``layers`` is ``views[0]``: absolute channels (red, blue), used by ``state()``.
+    """
+
+    team_names = TEAM_NAMES
+
+    def __init__(self, scenario: Scenario, pad: int = 12):
+        self.scenario = scenario
+        self.rules = scenario.rules
+        self.height, self.width = scenario.height, scenario.width
+        self.max_steps = scenario.rules.max_steps
+        self.pad = pad
+        self.teams_present = tuple(team for team in (0, 1) if scenario.spawns[team])
+        self.n_tanks = sum(len(s) for s in scenario.spawns)
+        speeds = {scenario.tank_type(team).bullet_speed for team in self.teams_present}
+        self._bullet_speed = speeds.pop() if len(speeds) == 1 else 0  # sub-steps per step when all tanks agree
+        self._base_tiles = {where for where in scenario.bases if where is not None}
+        self.rng = np.random.default_rng()
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, rng: np.random.Generator) -> None:
+        """Put every unit at its start and choose the first active points with ``rng``."""
+        sc, p = self.scenario, self.pad
+        self.rng = rng
+        self.terrain = sc.terrain.copy()
+        self.step_count = 0
+        self.scores = [0.0, 0.0]
+        self.winner: int | None = None  # team id, -1 for a draw, None while undecided
+        self.over = False
+        # Hot per-tile lookups use nested python lists: reading one element of a list is several
+        # times faster than of a numpy array. ``terrain`` (numpy) is kept in step with
+        # ``terrain_rows`` ([row][col]) and ``terrain_columns`` ([col][row]), read-only outside.
+        self.terrain_rows = self.terrain.tolist()
+        self.terrain_columns = self.terrain.T.tolist()
+        self.tank_at = [[-1] * self.width for _ in range(self.height)]  # tank index or -1, [row][col]
+        # blocked: off-map, brick, stone or a live base, [row + 1][col + 1] (padded by one tile)
+        edge = [1] * (self.width + 2)
+        self.blocked = [edge] + [[1] + [int(v != EMPTY) for v in row] + [1] for row in self.terrain_rows] + [list(edge)]
+        self.views = np.zeros((2, N_LAYERS, self.height + 2 * p, self.width + 2 * p), dtype=np.float32)
+        self.views[:, STONE_LAYER] = 1.0  # off the map counts as stone
+        self.views[:, STONE_LAYER, p:-p, p:-p] = self.terrain == STONE
+        self.views[:, BRICK_LAYER, p:-p, p:-p] = self.terrain == BRICK
+        self.layers = self.views[0]
+        # _mark writes single cells through a flat view: one int index is ~2x faster than four
+        self._flat_views = self.views.reshape(-1)
+        self._padded_width = self.width + 2 * p
+        self._layer_size = size = (self.height + 2 * p) * self._padded_width
+        # flat offsets of team t's (unit or bullet) layer in (red view, blue view)
+        self._unit_offsets = [((UNIT_LAYER + t) * size, (N_LAYERS + UNIT_LAYER + 1 - t) * size) for t in (0, 1)]
+        self._bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
+
+        self.tanks: list[Tank] = []
+        for team in (0, 1):
+            for k, (r, c) in enumerate(sc.spawns[team]):
+                facing = UP if r >= self.height / 2 else DOWN  # face the middle of the map
+                tank = Tank(len(self.tanks), f"{TEAM_NAMES[team]}_{k}", team, r, c, facing, sc.tank_type(team))
+                self.tanks.append(tank)
+                self.tank_at[r][c] = tank.index
+                self._mark(UNIT_LAYER, team, r, c, 1.0)
+        self.bases: list[Base] = []
+        for team, where in enumerate(sc.bases):
+            if where is not None:
+                base = Base(team, where[0], where[1], sc.base_type(team))
+                self.bases.append(base)
+                self.blocked[where[0] + 1][where[1] + 1] = 1
+                self._mark(UNIT_LAYER, team, where[0], where[1], 1.0)
+        # move masks of every tile (row * width + col), kept in step with ``blocked`` by _set_blocked
+        b = np.array(self.blocked, dtype=np.int8)
+        free = 1 - np.stack((b[:-2, 1:-1], b[1:-1, 2:], b[2:, 1:-1], b[1:-1, :-2]), axis=-1)  # up, right, down, left
+        self._mask_table = free.reshape(-1, 4)
+        self.live_tanks = list(self.tanks)  # read-only outside; rebuilt after a step in which a tank died
+        self._live_per_team = [sum(t.team == team for t in self.tanks) for team in (0, 1)]
+        self._base_lost = [False, False]
+        self.tank_destroyed = False  # a tank was destroyed during the last step
+        self.bullets: list[Bullet] = []
+        self._bullet_cells: list[tuple[int, int]] = []
+        n_active = self.rules.active_points
+        chosen = rng.choice(len(sc.point_candidates), size=n_active, replace=False) if n_active else []
+        self.points: list[tuple[int, int]] = [sc.point_candidates[i] for i in chosen]
+        self._distance_memo: dict[tuple[int, int], int] = {}  # tile -> distance to the nearest point
+        self._point_distance = [self._nearest_point_distance(t) for t in self.tanks]
+
+    # ------------------------------------------------------------------ queries
+    def move_mask(self, index: int) -> np.ndarray:
+        """int8 (4,): 1 where tank ``index`` may move (up, right, down, left), 0 where a wall,
+        base or the map edge blocks it. Other tanks do not count (they move)."""
+        return np.array(self.free_directions(self.tanks[index]), dtype=np.int8)
+
+    def move_masks(self, indices: list[int]) -> np.ndarray:
+        """int8 (len(indices), 4): :meth:`move_mask` of several tanks, a fresh array (one gather
+        from the per-tile mask table)."""
+        width, tanks = self.width, self.tanks
+        return self._mask_table.take([tanks[i].row * width + tanks[i].col for i in indices], axis=0)
+
+    def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
+        """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
+        b, r, c = self.blocked, tank.row + 1, tank.col + 1
+        return 1 - b[r - 1][c], 1 - b[r][c + 1], 1 - b[r + 1][c], 1 - b[r][c - 1]
+
+    def mask_move(self, index: int, action: np.ndarray) -> np.ndarray:
+        """The action with its move component into a blocked direction set to 0 (the paper's wall mask)."""
+        return apply_move_mask(action, self.move_mask(index))
+
+    def _nearest_point_distance(self, tank: Tank) -> int:
+        here = (tank.row, tank.col)
+        distance = self._distance_memo.get(here)
+        if distance is None:  # the memo is cleared whenever a point moves
+            row, col = here
+            distance = self._distance_memo[here] = min([abs(row - r) + abs(col - c) for r, c in self.points], default=0)
+        return distance
+
+    def _set_blocked(self, r: int, c: int, value: int) -> None:
+        """Mark tile (r, c) as blocking tanks (1) or not (0), and update its neighbours' move masks."""
+        self.blocked[r + 1][c + 1] = value
+        for direction in (UP, RIGHT, DOWN, LEFT):
+            nr, nc = r + ROW_STEP[direction], c + COL_STEP[direction]
+            if 0 <= nr < self.height and 0 <= nc < self.width:
+                self._update_mask(nr, nc)
+
+    def _update_mask(self, r: int, c: int) -> None:
+        b = self.blocked
+        self._mask_table[r * self.width + c] = (1 - b[r][c + 1], 1 - b[r + 1][c + 2], 1 - b[r + 2][c + 1], 1 - b[r + 1][c])
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: np.ndarray | list) -> list[float]:
+        """Advance one step. ``actions``: float (n_tanks, 3) array or nested python lists,
+        rows of dead tanks are ignored.
+
+        Returns the reward of every tank (a list indexed like ``tanks``), following the rules sheet.
+        """
+        if self.over or self.step_count >= self.max_steps:
+            raise RuntimeError("the episode is over; call reset()")
+        if isinstance(actions, np.ndarray):
+            actions = actions.tolist()  # python floats: much faster to read one by one than numpy scalars
+        self._rewards = rewards = [0.0] * self.n_tanks
+        self.tank_destroyed = False
+        live = self.live_tanks
+        self._move(live, actions)
+        if self.points:
+            self._collect_points(live)
+        fired = []
+        for tank in live:
+            if actions[tank.index][2] > 0 and tank.cooldown == 0:
+                fired.append(Bullet(tank))
+                tank.cooldown = tank.unit.fire_cooldown
+            # timers count down at the end of the step: a shot now means cooldown - 1 left
+            if tank.cooldown:
+                tank.cooldown -= 1
+            if tank.move_wait:
+                tank.move_wait -= 1
+        if self.bullets or fired:
+            self._fly_bullets(fired)
+            self._update_bullet_layers()
+        if self.tank_destroyed:
+            self.live_tanks = [tank for tank in live if tank.alive]
+            self._live_per_team = [sum(t.team == team for t in self.live_tanks) for team in (0, 1)]
+        self.step_count += 1
+        self._check_outcome()
+        if any(rewards):
+            team_sums = [0.0, 0.0]
+            for tank in self.tanks:
+                team_sums[tank.team] += rewards[tank.index]
+            self.scores[0] += team_sums[0]
+            self.scores[1] += team_sums[1]
+            if self.rules.shared_reward:
+                rewards = [team_sums[tank.team] for tank in self.tanks]
+        return rewards
+
+    @property
+    def truncated(self) -> bool:
+        """True when the step limit ended an undecided episode."""
+        return not self.over and self.step_count >= self.max_steps
+
+    def _move(self, live: list[Tank], actions: list) -> None:
+        claims: dict[tuple[int, int], Tank | None] = {}  # tile -> the one tank that wants it, None if contested
+        for tank in live:
+            move_x, move_y, _ = actions[tank.index]
+            direction = action_direction(move_x, move_y)
+            if direction is None:
+                continue
+            tank.facing = direction
+            if tank.move_wait:
+                continue
+            r, c = tank.row + ROW_STEP[direction], tank.col + COL_STEP[direction]
+            if self.blocked[r + 1][c + 1] or self.tank_at[r][c] >= 0:
+                continue
+            claims[(r, c)] = None if (r, c) in claims else tank
+        for (r, c), tank in claims.items():
+            if tank is None:
+                continue  # two tanks want the same tile: neither moves
+            self.tank_at[tank.row][tank.col] = -1
+            self.tank_at[r][c] = tank.index
+            self._move_unit_mark(tank.team, tank.row, tank.col, r, c)
+            tank.row, tank.col = r, c
+            tank.move_wait = tank.unit.move_interval
+
+    def _collect_points(self, live: list[Tank]) -> None:
+        rules, rewards, points, memo = self.rules, self._rewards, self.points, self._distance_memo
+        previous = self._point_distance
+        collected = []
+        for tank in live:
+            here = (tank.row, tank.col)
+            if here in points:
+                rewards[tank.index] += rules.reward_point
+                collected.append(here)
+            # shaping against the points active during this step (a collected point counts as reached)
+            distance = memo.get(here)
+            if distance is None:
+                distance = self._nearest_point_distance(tank)
+            rewards[tank.index] += rules.reward_point_distance * (previous[tank.index] - distance)
+            previous[tank.index] = distance
+        for here in collected:
+            self._respawn_point(here)
+        if collected:  # distances for the next step's shaping are measured to the new points
+            for tank in live:
+                self._point_distance[tank.index] = self._nearest_point_distance(tank)
+
+    def _respawn_point(self, here: tuple[int, int]) -> None:
+        """Move the collected point ``here`` to another candidate: free of points and tanks if possible."""
+        candidates = self.scenario.point_candidates
+        others = [q for q in candidates if q != here and q not in self.points]
+        free = [q for q in others if self.tank_at[q[0]][q[1]] < 0]
+        pool = free or others
+        self.points[self.points.index(here)] = pool[int(self.rng.integers(len(pool)))] if pool else here
+        self._distance_memo.clear()
+
+    def _fly_bullets(self, fired: list[Bullet]) -> None:
+        # Walls and units hit during one sub-step are removed only after it, so that bullets
+        # arriving together at a brick or tank are all stopped, whatever their list order.
+        self._wrecks: list[tuple[int, int]] = []
+        terrain, tank_at, base_tiles = self.terrain_rows, self.tank_at, self._base_tiles
+        for bullet in self.bullets:  # a tank may have driven onto a bullet already in flight
+            self._hit_at(bullet)
+        if self._wrecks:
+            self._clear_wrecks()
+        bullets = [b for b in self.bullets if b.alive] + fired
+        height, width = self.height, self.width
+        collide = self.rules.bullets_collide and len(self.teams_present) == 2 and len({b.team for b in bullets}) == 2
+        sub_steps = self._bullet_speed or max((b.speed for b in bullets), default=0)
+        for sub in range(sub_steps):
+            for b in bullets:
+                b.prev_row, b.prev_col = b.row, b.col
+                if not b.alive or b.speed <= sub:
+                    continue
+                b.row += ROW_STEP[b.facing]
+                b.col += COL_STEP[b.facing]
+                if 0 <= b.row < height and 0 <= b.col < width:
+                    # _hit_at only where something can stop the bullet (most tiles are empty)
+                    if terrain[b.row][b.col] or tank_at[b.row][b.col] >= 0 or (b.row, b.col) in base_tiles:
+                        self._hit_at(b)
+                else:
+                    b.alive = False
+            if self._wrecks:
+                self._clear_wrecks()
+            if collide:
+                self._collide_bullets(bullets)
+        self.bullets = [b for b in bullets if b.alive]
+
+    def _clear_wrecks(self) -> None:
+        """Remove the bricks, tanks and bases destroyed in the last sub-step from the map."""
+        p = self.pad
+        for r, c in self._wrecks:
+            if self.terrain_rows[r][c] == BRICK:
+                self.terrain_rows[r][c] = self.terrain_columns[c][r] = self.terrain[r, c] = EMPTY
+                self._set_blocked(r, c, 0)
+                self.views[:, BRICK_LAYER, r + p, c + p] = 0.0
+            elif self.tank_at[r][c] >= 0:
+                tank = self.tanks[self.tank_at[r][c]]
+                self.tank_at[r][c] = -1
+                self._mark(UNIT_LAYER, tank.team, r, c, 0.0)
+            else:
+                for base in self.bases:
+                    if base.row == r and base.col == c:
+                        self._set_blocked(r, c, 0)  # the ruin is passable
+                        self._mark(UNIT_LAYER, base.team, r, c, 0.0)
+        self._wrecks = []
+
+    @staticmethod
+    def _collide_bullets(bullets: list[Bullet]) -> None:
+        """Opposing bullets on the same tile, or that swapped tiles this sub-step, destroy each other."""
+        flying = [b for b in bullets if b.alive]
+        for i, a in enumerate(flying):
+            for b in flying[i + 1:]:
+                if a.team == b.team or not (a.alive and b.alive):
+                    continue
+                same = a.row == b.row and a.col == b.col
+                swapped = a.row == b.prev_row and a.col == b.prev_col and b.row == a.prev_row and b.col == a.prev_col
+                if same or swapped:
+                    a.alive = b.alive = False
+
+    def _hit_at(self, b: Bullet) -> None:
+        """Stop bullet ``b`` if its tile holds a wall, tank or base, applying the damage."""
+        r, c = b.row, b.col
+        terrain = self.terrain_rows[r][c]
+        if terrain == STONE:
+            b.alive = False
+        elif terrain == BRICK:
+            b.alive = False
+            self._wrecks.append((r, c))
+        elif self.tank_at[r][c] >= 0:
+            b.alive = False
+            self._damage_tank(self.tanks[self.tank_at[r][c]], b)
+        else:
+            for base in self.bases:
+                if base.row == r and base.col == c and (base.alive or (r, c) in self._wrecks):
+                    b.alive = False
+                    self._damage_base(base, b)
+
+    def _damage_tank(self, target: Tank, b: Bullet) -> None:
+        enemy = target.team != b.team
+        if not target.alive or not (enemy or self.rules.friendly_fire):
+            return  # a wreck, or a friendly tank: the bullet just stops
+        rules, rewards = self.rules, self._rewards
+        damage = min(b.damage, target.hp)  # HP never goes below 0
+        target.hp -= damage
+        rewards[target.index] += rules.reward_damage_taken * damage
+        if enemy:
+            rewards[b.owner] += rules.reward_damage * damage
+        if target.hp <= 0:
+            target.hp = 0.0
+            target.alive = False
+            self.tank_destroyed = True
+            self._wrecks.append((target.row, target.col))
+            rewards[target.index] += rules.reward_death
+            if enemy:
+                rewards[b.owner] += rules.reward_kill
+
+    def _damage_base(self, base: Base, b: Bullet) -> None:
+        enemy = base.team != b.team
+        if not base.alive or not (enemy or self.rules.friendly_fire):
+            return
+        damage = min(b.damage, base.hp)
+        base.hp -= damage
+        if enemy:
+            self._rewards[b.owner] += self.rules.reward_base_damage * damage
+        if base.hp <= 0:
+            base.hp = 0.0
+            base.alive = False
+            self._base_lost[base.team] = True
+            self._wrecks.append((base.row, base.col))
+            if enemy:
+                self._rewards[b.owner] += self.rules.reward_base_destroyed
+
+    def _move_unit_mark(self, team: int, r: int, c: int, new_r: int, new_c: int) -> None:
+        """Move ``team``'s unit mark from tile (r, c) to (new_r, new_c) in both views (a move, see _mark)."""
+        flat, width, p = self._flat_views, self._padded_width, self.pad
+        red, blue = self._unit_offsets[team]
+        old, new = (r + p) * width + c + p, (new_r + p) * width + new_c + p
+        flat[red + old] = flat[blue + old] = 0.0
+        flat[red + new] = flat[blue + new] = 1.0
+
+    def _mark(self, layer: int, team: int, r: int, c: int, value: float) -> None:
+        """Set tile (r, c) of ``team``'s unit or bullet ``layer`` in both teams' views."""
+        cell, size = (r + self.pad) * self._padded_width + c + self.pad, self._layer_size
+        self._flat_views[(layer + team) * size + cell] = value  # views[0, layer + team, r + p, c + p]
+        self._flat_views[(N_LAYERS + layer + 1 - team) * size + cell] = value  # views[1, layer + 1 - team, ...]
+
+    def _update_bullet_layers(self) -> None:
+        # bullets move every step, so their layers are redrawn (inline: this runs every step)
+        # cells are flat indices of (red view, blue view), see _mark
+        flat, p, width, offsets = self._flat_views, self.pad, self._padded_width, self._bullet_offsets
+        for red_cell, blue_cell in self._bullet_cells:
+            flat[red_cell] = flat[blue_cell] = 0.0
+        cells = []
+        for b in self.bullets:
+            red, blue = offsets[b.team]
+            cell = (b.row + p) * width + b.col + p
+            flat[red + cell] = flat[blue + cell] = 1.0
+            cells.append((red + cell, blue + cell))
+        self._bullet_cells = cells
+
+    def _team_lost(self, team: int) -> bool:
+        rules = self.rules
+        if rules.win_destroy_tanks and not self._live_per_team[team]:
+            return True
+        return rules.win_destroy_base and self._base_lost[team]
+
+    def _check_outcome(self) -> None:
+        rules, rewards = self.rules, self._rewards
+        if len(self.teams_present) == 2:
+            lost = [self._team_lost(0), self._team_lost(1)]
+            if lost[0] or lost[1]:
+                self.over = True
+                self.winner = -1 if lost[0] and lost[1] else (1 if lost[0] else 0)
+            elif self.step_count >= self.max_steps:
+                self.winner = -1  # time is up: a draw
+            if self.winner is not None:
+                for tank in self.tanks:
+                    if tank.alive:
+                        if self.winner == -1:
+                            rewards[tank.index] += rules.reward_draw
+                        else:
+                            rewards[tank.index] += rules.reward_win if tank.team == self.winner else rules.reward_loss
+        if not self.live_tanks:
+            self.over = True
+
+
+def masked_move(move_x: float, move_y: float, free) -> tuple[float, float]:
+    """``(move_x, move_y)`` with the component pointing into a blocked direction set to 0;
+    ``free`` (up, right, down, left) is truthy where moving is allowed."""
+    if (move_x > 0 and not free[RIGHT]) or (move_x < 0 and not free[LEFT]):
+        move_x = 0.0
+    if (move_y > 0 and not free[UP]) or (move_y < 0 and not free[DOWN]):
+        move_y = 0.0
+    return move_x, move_y
+
+
+def apply_move_mask(action: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Copy of ``action`` [move_x, move_y, shoot] with the component pointing into a blocked
+    direction zeroed; ``mask`` (up, right, down, left) is 1 where moving is allowed."""
+    action = np.array(action, dtype=np.float32)
+    action[0], action[1] = masked_move(action[0], action[1], mask)
+    return action

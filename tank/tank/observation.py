@@ -1,0 +1,220 @@
+"""Per-tank observations and the global state.
+
+An observation is one flat float32 vector ``[unit features..., image...]``:
+
+* unit features: fixed slots of :data:`SLOT_WIDTH` numbers each (:data:`FEATURE_NAMES`), in
+  the order friendly base, own tank, the other friendly tanks, enemy base, enemy tanks,
+  active scoring points (see :class:`ObservationLayout` for which slots a scenario has).
+  Absent or destroyed units are all zeros. Positions are divided by (height - 1) or
+  (width - 1); relative positions are unit minus own tank.
+* image: 6 binary channels x 25 x 25 tiles centred on the tank, channel-major
+  (:data:`IMAGE_CHANNELS`); tiles off the map count as stone.
+
+``ObservationLayout.split`` turns a (batch of) observation(s) back into features and image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .game import N_LAYERS, Game
+from .scenario import Scenario
+
+FEATURE_NAMES = (
+    "alive", "hp", "row", "col", "rel_row", "rel_col",
+    "face_up", "face_right", "face_down", "face_left", "cooldown",
+)
+SLOT_WIDTH = len(FEATURE_NAMES)
+IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
+WINDOW = 25
+_ZERO_SLOT = (0.0,) * SLOT_WIDTH
+_ONE_HOT = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))  # per facing
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Where things are in an observation vector of one scenario."""
+
+    slots: tuple[tuple[str, int], ...]  # (slot kind, number of slots) in order
+    image_shape: tuple[int, int, int] = (len(IMAGE_CHANNELS), WINDOW, WINDOW)
+
+    @property
+    def n_slots(self) -> int:
+        return sum(count for _, count in self.slots)
+
+    @property
+    def n_features(self) -> int:
+        """Length of the unit-feature part (it starts at index 0)."""
+        return self.n_slots * SLOT_WIDTH
+
+    @property
+    def image_offset(self) -> int:
+        """Index where the flattened image starts."""
+        return self.n_features
+
+    @property
+    def size(self) -> int:
+        return self.n_features + int(np.prod(self.image_shape))
+
+    def slot_offset(self, kind: str) -> int:
+        """Index of the first feature of the first slot of ``kind`` (e.g. "enemy_tanks")."""
+        offset = 0
+        for name, count in self.slots:
+            if name == kind:
+                return offset
+            offset += count * SLOT_WIDTH
+        raise KeyError(f"no slot kind {kind!r} in this layout (have {[name for name, _ in self.slots]})")
+
+    def split(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(features (..., n_slots, SLOT_WIDTH), image (..., 6, 25, 25)) views of ``obs`` (..., size)."""
+        obs = np.asarray(obs)
+        lead = obs.shape[:-1]
+        features = obs[..., : self.n_features].reshape(*lead, self.n_slots, SLOT_WIDTH)
+        image = obs[..., self.n_features :].reshape(*lead, *self.image_shape)
+        return features, image
+
+
+def observation_layout(scenario: Scenario) -> ObservationLayout:
+    """The observation layout of ``scenario``.
+
+    Tank slots: every team gets max(team sizes) slots, so red and blue observations have
+    the same size; enemy slots exist only when both teams have tanks. Base slots (friendly
+    and enemy) exist when the map has any base. Point slots: ``active_points``.
+    """
+    team_size = max(len(s) for s in scenario.spawns)
+    has_bases = any(b is not None for b in scenario.bases)
+    two_teams = all(scenario.spawns)
+    slots = [
+        ("friendly_base", int(has_bases)),
+        ("friendly_tanks", team_size),
+        ("enemy_base", int(has_bases and two_teams)),
+        ("enemy_tanks", team_size if two_teams else 0),
+        ("points", scenario.rules.active_points),
+    ]
+    return ObservationLayout(tuple((name, count) for name, count in slots if count))
+
+
+class ObservationBuilder:
+    """Builds observations and states of a :class:`Game` with few numpy operations per step.
+
+    Each step, one table of absolute unit features is filled (rows: tanks, bases, points,
+    one zero row); an observation gathers its slots from that table by a fixed index
+    array per tank, subtracts its own position, and slices its image from the game's
+    padded layers.
+    """
+
+    def __init__(self, scenario: Scenario):
+        self.layout = observation_layout(scenario)
+        self.scenario = scenario
+        self.n_tanks = sum(len(s) for s in scenario.spawns)
+        self.n_points = scenario.rules.active_points
+        self._base_row = self.n_tanks  # rows n_tanks, n_tanks+1: base of team 0, 1
+        self._point_row = self.n_tanks + 2
+        self._zero_row = self._point_row + self.n_points
+        self._table = np.zeros((self._zero_row + 1, SLOT_WIDTH), dtype=np.float32)
+        self._tank_features = self._table[: self.n_tanks].reshape(-1)  # a flat view of the tank rows
+        self._slot_rows = np.stack([self._slot_rows_of(i) for i in range(self.n_tanks)])
+        self._inv_row = 1.0 / max(scenario.height - 1, 1)
+        self._inv_col = 1.0 / max(scenario.width - 1, 1)
+        self._inv = np.array([self._inv_row, self._inv_col], dtype=np.float32)
+        # per observer list: (table rows of its slots, whether any slot is always empty)
+        self._rows_cache: dict[tuple[int, ...], tuple[np.ndarray, bool]] = {}
+        # layout numbers as plain attributes: observe() runs every step
+        self._n_slots, self._n_features = self.layout.n_slots, self.layout.n_features
+        self._size, self._image_shape = self.layout.size, self.layout.image_shape
+        self._own_slot = self.layout.slot_offset("friendly_tanks") // SLOT_WIDTH
+        self._points: tuple[tuple[int, int], ...] | None = None  # the points the table holds
+        self.state_size = self._zero_row * SLOT_WIDTH + N_LAYERS * scenario.height * scenario.width
+
+    def _slot_rows_of(self, index: int) -> np.ndarray:
+        """Table rows that fill the slots of tank ``index``'s observation, in slot order."""
+        spawns = self.scenario.spawns
+        team = 0 if index < len(spawns[0]) else 1
+        team_rows = [list(range(len(spawns[0]))), list(range(len(spawns[0]), self.n_tanks))]
+        rows: list[int] = []
+        for kind, count in self.layout.slots:
+            if kind == "friendly_base":
+                rows.append(self._base_row + team)
+            elif kind == "enemy_base":
+                rows.append(self._base_row + 1 - team)
+            elif kind == "friendly_tanks":
+                own = [index] + [i for i in team_rows[team] if i != index]
+                rows += own + [self._zero_row] * (count - len(own))
+            elif kind == "enemy_tanks":
+                enemy = team_rows[1 - team]
+                rows += enemy + [self._zero_row] * (count - len(enemy))
+            elif kind == "points":
+                rows += range(self._point_row, self._point_row + count)
+        return np.array(rows, dtype=np.intp)
+
+    def _fill_table(self, game: Game) -> None:
+        inv_row, inv_col = self._inv_row, self._inv_col
+        table = self._table
+        alive = len(game.live_tanks) == self.n_tanks
+        # one conversion from a flat python list is cheaper than a numpy operation per column
+        values: list[float] = []
+        for t in game.tanks:
+            values += (
+                (1.0, t.hp / t.max_hp, t.row * inv_row, t.col * inv_col, 0.0, 0.0, *_ONE_HOT[t.facing],
+                 t.cooldown / t.unit.fire_cooldown)
+                if t.alive else _ZERO_SLOT
+            )
+        self._tank_features[:] = values
+        if game.bases:
+            bases = [_ZERO_SLOT, _ZERO_SLOT]
+            for base in game.bases:
+                if base.alive:
+                    hp = base.hp / base.max_hp
+                    bases[base.team] = (1.0, hp, base.row * inv_row, base.col * inv_col) + _ZERO_SLOT[4:]
+                else:
+                    alive = False
+            table[self._base_row : self._base_row + 2] = bases
+        points = tuple(game.points)
+        if points and points != self._points:  # points move only when collected
+            self._points = points
+            table[self._point_row : self._zero_row] = [
+                (1.0, 0.0, r * inv_row, c * inv_col) + _ZERO_SLOT[4:] for r, c in points
+            ]
+        self._units_alive = alive  # every tank and base (points always are): no slot to zero for the dead
+
+    def observe(self, game: Game, indices: list[int]) -> np.ndarray:
+        """Observations of tanks ``indices``: float32 (len(indices), layout.size), a fresh array."""
+        self._fill_table(game)
+        key = tuple(indices)
+        cached = self._rows_cache.get(key)
+        if cached is None:
+            rows = self._slot_rows[list(indices)]
+            cached = self._rows_cache[key] = (rows, bool((rows == self._zero_row).any()))
+        rows, has_empty_slot = cached
+        k, n_features = len(indices), self._n_features
+        out = np.empty((k, self._size), dtype=np.float32)
+        features = out[:, :n_features].reshape(k, self._n_slots, SLOT_WIDTH)  # a view into out
+        np.take(self._table, rows, axis=0, out=features, mode="clip")  # rows are valid; "clip" avoids a buffer
+        # relative positions: unit minus own tank (a destroyed tank: where it died); absent units stay 0
+        tanks = game.tanks
+        everyone_alive = self._units_alive
+        if everyone_alive or all(tanks[i].alive for i in indices):
+            own = features[:, self._own_slot : self._own_slot + 1, 2:4]
+        else:
+            own = np.array([(tanks[i].row * self._inv_row, tanks[i].col * self._inv_col) for i in indices],
+                           dtype=np.float32)[:, None, :]
+        relative = features[:, :, 4:6]
+        np.subtract(features[:, :, 2:4], own, out=relative)
+        if has_empty_slot or not everyone_alive:  # zero the relative position of absent units (alive = 0)
+            np.multiply(relative, features[:, :, :1], out=relative)
+        images = out[:, n_features:].reshape(k, *self._image_shape)
+        views = game.views
+        for k, index in enumerate(indices):
+            tank = tanks[index]
+            # views are padded by WINDOW // 2, so the window centred on the tank starts at (row, col)
+            images[k] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
+        return out
+
+    def state(self, game: Game) -> np.ndarray:
+        """Global state: absolute features of every tank, base and point, then the 6 full-map
+        layers (stone, brick, red units, blue units, red bullets, blue bullets), flattened."""
+        self._fill_table(game)
+        p = game.pad
+        return np.concatenate((self._table[: self._zero_row].ravel(), game.layers[:, p:-p, p:-p].ravel()))

@@ -1,0 +1,426 @@
+"""Scenario workbooks: one .xlsx file = one map, its unit types and its rules.
+
+A workbook has three sheets (any further sheet, such as ``legend``, is ignored):
+
+* ``map``: one cell per tile, starting at A1; the map is the sheet's used range.
+  Tile codes are listed in :data:`TILE_CODES` (case-insensitive; a blank cell is empty).
+* ``units``: a header row ``unit | hp | move_interval | fire_cooldown | bullet_speed |
+  bullet_damage`` and one row per unit type (``tank``, ``base``; optional per-team
+  overrides ``red_tank``, ``blue_tank``, ``red_base``, ``blue_base``).
+* ``rules``: a header row ``rule | value | description`` and one row per rule
+  (:data:`RULES`); a rule left out takes its default.
+
+:func:`load_scenario` reads and validates a workbook; every problem raises
+:class:`ScenarioError` naming the sheet and cell.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+EMPTY, BRICK, STONE = 0, 1, 2
+TEAM_NAMES = ("red", "blue")
+MIN_MAP_SIZE = 5
+
+# code -> (meaning, description); codes are matched case-insensitively.
+TILE_CODES: dict[str, str] = {
+    ".": "empty tile (a blank cell is empty too)",
+    "W": "brick wall: stops tanks and bullets, destroyed by one bullet",
+    "S": "stone wall: stops tanks and bullets, never destroyed",
+    "P": "scoring-point candidate position (empty tile otherwise)",
+    "R": "red tank spawn (one red tank starts here)",
+    "B": "blue tank spawn (one blue tank starts here)",
+    "RB": "red base (at most one)",
+    "BB": "blue base (at most one)",
+}
+_TERRAIN_OF_CODE = {".": EMPTY, "W": BRICK, "S": STONE}
+_SPAWN_CODES = {"R": 0, "B": 1}
+_BASE_CODES = {"RB": 0, "BB": 1}
+
+
+@dataclass(frozen=True)
+class UnitType:
+    """Attributes of one unit type (the paper's "unit editing")."""
+
+    name: str
+    hp: float
+    move_interval: int  # steps between one-tile moves (1 = a tile every step)
+    fire_cooldown: int  # steps between shots (1 = a shot every step)
+    bullet_speed: int  # tiles per step
+    bullet_damage: float
+
+
+# column -> (python type, minimum allowed value, description)
+UNIT_COLUMNS: dict[str, tuple[type, float, str]] = {
+    "hp": (float, 1e-9, "hit points; the unit is destroyed when they reach 0"),
+    "move_interval": (int, 1, "steps between one-tile moves (1 = a tile every step); ignored for bases"),
+    "fire_cooldown": (int, 1, "steps between shots (1 = a shot every step); ignored for bases"),
+    "bullet_speed": (int, 1, "tiles a bullet flies per step; ignored for bases"),
+    "bullet_damage": (float, 0.0, "HP a bullet of this tank removes; ignored for bases"),
+}
+DEFAULT_UNITS: dict[str, UnitType] = {
+    "tank": UnitType("tank", hp=3.0, move_interval=1, fire_cooldown=4, bullet_speed=2, bullet_damage=1.0),
+    "base": UnitType("base", hp=5.0, move_interval=1, fire_cooldown=1, bullet_speed=1, bullet_damage=0.0),
+}
+_UNIT_ROWS = ("tank", "base") + tuple(f"{t}_{k}" for t in TEAM_NAMES for k in ("tank", "base"))
+
+
+@dataclass(frozen=True)
+class Rule:
+    """One entry of the rules sheet: its type, default, lower bound and meaning."""
+
+    type: type
+    default: Any
+    minimum: float | None
+    description: str
+
+
+RULES: dict[str, Rule] = {
+    "max_steps": Rule(int, 500, 1, "episode length in steps (truncation)"),
+    "active_points": Rule(int, 0, 0, "scoring points on the map at once (0 = no points)"),
+    "reward_point": Rule(float, 2.0, None, "reward to a tank that touches a scoring point"),
+    "reward_point_distance": Rule(
+        float, 0.1, None, "reward per tile that a tank's distance to the nearest point shrinks (dense shaping)"
+    ),
+    "reward_damage": Rule(float, 0.1, None, "reward to the shooter per HP of damage to an enemy tank"),
+    "reward_kill": Rule(float, 1.0, None, "reward to the shooter for destroying an enemy tank"),
+    "reward_base_damage": Rule(float, 0.2, None, "reward to the shooter per HP of damage to the enemy base"),
+    "reward_base_destroyed": Rule(float, 2.0, None, "reward to the shooter for destroying the enemy base"),
+    "reward_damage_taken": Rule(float, -0.1, None, "reward to a tank per HP it loses"),
+    "reward_death": Rule(float, -1.0, None, "reward to a tank when it is destroyed"),
+    "reward_win": Rule(float, 5.0, None, "reward to every live tank of the winning team"),
+    "reward_loss": Rule(float, -5.0, None, "reward to every live tank of the losing team"),
+    "reward_draw": Rule(float, 0.0, None, "reward to every live tank when the episode ends without a winner"),
+    "win_destroy_tanks": Rule(bool, True, None, "1: a team wins when every enemy tank is destroyed"),
+    "win_destroy_base": Rule(bool, True, None, "1: a team wins when the enemy base is destroyed"),
+    "friendly_fire": Rule(
+        bool, False, None, "1: bullets damage own-team tanks and base (0: they are stopped harmlessly)"
+    ),
+    "bullets_collide": Rule(bool, True, None, "1: bullets of opposing teams that meet destroy each other"),
+    "shared_reward": Rule(bool, False, None, "1: every tank receives the sum of its team's rewards"),
+}
+
+
+@dataclass(frozen=True)
+class Rules:
+    """Values of the rules sheet (the paper's "rule editing"); see :data:`RULES`."""
+
+    max_steps: int = 500
+    active_points: int = 0
+    reward_point: float = 2.0
+    reward_point_distance: float = 0.1
+    reward_damage: float = 0.1
+    reward_kill: float = 1.0
+    reward_base_damage: float = 0.2
+    reward_base_destroyed: float = 2.0
+    reward_damage_taken: float = -0.1
+    reward_death: float = -1.0
+    reward_win: float = 5.0
+    reward_loss: float = -5.0
+    reward_draw: float = 0.0
+    win_destroy_tanks: bool = True
+    win_destroy_base: bool = True
+    friendly_fire: bool = False
+    bullets_collide: bool = True
+    shared_reward: bool = False
+
+
+assert {f.name for f in dataclasses.fields(Rules)} == set(RULES), "Rules and RULES must list the same keys"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario: the map, where units start, unit types and rules."""
+
+    name: str
+    terrain: np.ndarray  # int8 (height, width): EMPTY, BRICK, STONE
+    spawns: tuple[tuple[tuple[int, int], ...], ...]  # per team: tank start tiles in reading order
+    bases: tuple[tuple[int, int] | None, ...]  # per team: base tile or None
+    point_candidates: tuple[tuple[int, int], ...]
+    units: dict[str, UnitType]  # "red_tank", "blue_tank", "red_base", "blue_base"
+    rules: Rules
+
+    @property
+    def height(self) -> int:
+        return int(self.terrain.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.terrain.shape[1])
+
+    def tank_type(self, team: int) -> UnitType:
+        return self.units[f"{TEAM_NAMES[team]}_tank"]
+
+    def base_type(self, team: int) -> UnitType:
+        return self.units[f"{TEAM_NAMES[team]}_base"]
+
+    def replace_rules(self, **changes: Any) -> Scenario:
+        """A copy with some rules changed (e.g. ``max_steps``)."""
+        return dataclasses.replace(self, rules=dataclasses.replace(self.rules, **changes))
+
+
+class ScenarioError(ValueError):
+    """A workbook that cannot be loaded; the message names the file, sheet and cell."""
+
+
+def _cell_name(row: int, col: int) -> str:
+    from openpyxl.utils import get_column_letter
+
+    return f"{get_column_letter(col)}{row}"
+
+
+def _where(path: str, sheet: str, row: int | None = None, col: int | None = None) -> str:
+    place = f"{path}: sheet '{sheet}'"
+    return place if row is None else f"{place} cell {_cell_name(row, col)}"
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario workbook.
+
+    Raises :class:`ScenarioError` (naming the sheet and cell) for a missing sheet, an
+    unknown tile code, two bases for one team, a team without a spawn, a non-numeric or
+    out-of-range unit attribute or rule, a map smaller than 5x5, and similar problems.
+    """
+    import openpyxl
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    try:
+        workbook = openpyxl.load_workbook(path, read_only=False, data_only=True)
+    except Exception as error:  # openpyxl raises many types for a non-workbook file
+        raise ScenarioError(f"{path}: not a readable .xlsx workbook ({error})") from error
+    name = str(path)
+    for sheet in ("map", "units", "rules"):
+        if sheet not in workbook.sheetnames:
+            raise ScenarioError(f"{name}: missing sheet '{sheet}' (found {workbook.sheetnames})")
+    terrain, spawns, bases, points = _read_map(workbook["map"], name)
+    units = _read_units(workbook["units"], name, bases)
+    rules = _read_rules(workbook["rules"], name, len(points))
+    return Scenario(path.stem, terrain, spawns, bases, points, units, rules)
+
+
+def _read_map(sheet, path: str):
+    height, width = sheet.max_row, sheet.max_column
+    if height < MIN_MAP_SIZE or width < MIN_MAP_SIZE:
+        raise ScenarioError(
+            f"{_where(path, 'map')}: map is {height}x{width} tiles, the minimum is {MIN_MAP_SIZE}x{MIN_MAP_SIZE}"
+        )
+    terrain = np.zeros((height, width), dtype=np.int8)
+    spawns: list[list[tuple[int, int]]] = [[], []]
+    bases: list[tuple[int, int] | None] = [None, None]
+    base_cells: list[str | None] = [None, None]
+    points = []
+    for r, row in enumerate(sheet.iter_rows(min_row=1, max_row=height, max_col=width, values_only=True)):
+        for c, value in enumerate(row):
+            code = "." if value is None else str(value).strip().upper()
+            code = code or "."
+            if code in _TERRAIN_OF_CODE:
+                terrain[r, c] = _TERRAIN_OF_CODE[code]
+            elif code == "P":
+                points.append((r, c))
+            elif code in _SPAWN_CODES:
+                spawns[_SPAWN_CODES[code]].append((r, c))
+            elif code in _BASE_CODES:
+                team = _BASE_CODES[code]
+                if bases[team] is not None:
+                    raise ScenarioError(
+                        f"{_where(path, 'map', r + 1, c + 1)}: second {TEAM_NAMES[team]} base "
+                        f"(the first is at {base_cells[team]}); a team has at most one base"
+                    )
+                bases[team] = (r, c)
+                base_cells[team] = _cell_name(r + 1, c + 1)
+            else:
+                raise ScenarioError(
+                    f"{_where(path, 'map', r + 1, c + 1)}: unknown tile code {value!r} "
+                    f"(known: {', '.join(TILE_CODES)}; blank = empty)"
+                )
+    if not spawns[0]:
+        raise ScenarioError(f"{_where(path, 'map')}: no red tank spawn (code 'R'); red needs at least one tank")
+    for team in (0, 1):
+        if bases[team] is not None and not spawns[team]:
+            raise ScenarioError(
+                f"{_where(path, 'map')} cell {base_cells[team]}: {TEAM_NAMES[team]} base but no "
+                f"{TEAM_NAMES[team]} tank spawn (code '{'RB'[team]}')"
+            )
+    return terrain, tuple(tuple(s) for s in spawns), tuple(bases), tuple(points)
+
+
+def _number(value: Any, kind: type, where: str, what: str, minimum: float | None) -> Any:
+    """Convert a cell value to ``kind``; raise naming ``where`` if it is not a valid number."""
+    if isinstance(value, bool) or value is None or isinstance(value, str) and not value.strip():
+        raise ScenarioError(f"{where}: {what} must be a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{where}: {what} must be a number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise ScenarioError(f"{where}: {what} must be finite, got {value!r}")
+    if kind is bool:
+        if number not in (0.0, 1.0):
+            raise ScenarioError(f"{where}: {what} must be 0 or 1, got {value!r}")
+        return bool(number)
+    if kind is int:
+        if number != int(number):
+            raise ScenarioError(f"{where}: {what} must be a whole number, got {value!r}")
+        number = int(number)
+    if minimum is not None and number < minimum:
+        raise ScenarioError(f"{where}: {what} must be at least {minimum:g}, got {value!r}")
+    return number
+
+
+def _header(sheet, path: str, required: tuple[str, ...]) -> dict[str, int]:
+    """Column index (1-based) of each header name in row 1; raise if one is missing."""
+    header = {}
+    for c, cell in enumerate(next(sheet.iter_rows(min_row=1, max_row=1, values_only=True), ()), start=1):
+        if cell is not None and str(cell).strip():
+            header[str(cell).strip().lower()] = c
+    for column in required:
+        if column not in header:
+            raise ScenarioError(
+                f"{_where(path, sheet.title)} row 1: missing column '{column}' in the header row "
+                f"(expected {', '.join(required)})"
+            )
+    return header
+
+
+def _read_units(sheet, path: str, bases) -> dict[str, UnitType]:
+    header = _header(sheet, path, ("unit",) + tuple(UNIT_COLUMNS))
+    found: dict[str, UnitType] = {}
+    for r, row in enumerate(sheet.iter_rows(min_row=2, values_only=True), start=2):
+        unit = row[header["unit"] - 1] if len(row) >= header["unit"] else None
+        if unit is None or not str(unit).strip():
+            continue
+        unit = str(unit).strip().lower()
+        if unit not in _UNIT_ROWS:
+            raise ScenarioError(
+                f"{_where(path, 'units', r, header['unit'])}: unknown unit type {unit!r} "
+                f"(known: {', '.join(_UNIT_ROWS)})"
+            )
+        if unit in found:
+            raise ScenarioError(f"{_where(path, 'units', r, header['unit'])}: unit type {unit!r} listed twice")
+        values = {}
+        for column, (kind, minimum, _) in UNIT_COLUMNS.items():
+            c = header[column]
+            value = row[c - 1] if len(row) >= c else None
+            values[column] = _number(value, kind, _where(path, "units", r, c), f"{unit} {column}", minimum)
+        found[unit] = UnitType(unit, **values)
+    if "tank" not in found:
+        raise ScenarioError(f"{_where(path, 'units')}: no row for unit type 'tank'")
+    if "base" not in found and any(b is not None for b in bases):
+        raise ScenarioError(f"{_where(path, 'units')}: the map has a base but there is no row for unit type 'base'")
+    units = {}
+    for team in TEAM_NAMES:
+        for kind in ("tank", "base"):
+            unit = found.get(f"{team}_{kind}") or found.get(kind) or DEFAULT_UNITS[kind]
+            units[f"{team}_{kind}"] = dataclasses.replace(unit, name=f"{team}_{kind}")
+    return units
+
+
+def _read_rules(sheet, path: str, n_candidates: int) -> Rules:
+    header = _header(sheet, path, ("rule", "value"))
+    values: dict[str, Any] = {}
+    rows: dict[str, int] = {}
+    for r, row in enumerate(sheet.iter_rows(min_row=2, values_only=True), start=2):
+        key = row[header["rule"] - 1] if len(row) >= header["rule"] else None
+        if key is None or not str(key).strip():
+            continue
+        key = str(key).strip().lower()
+        if key not in RULES:
+            raise ScenarioError(
+                f"{_where(path, 'rules', r, header['rule'])}: unknown rule {key!r} (known: {', '.join(RULES)})"
+            )
+        if key in values:
+            raise ScenarioError(f"{_where(path, 'rules', r, header['rule'])}: rule {key!r} listed twice")
+        c = header["value"]
+        rule = RULES[key]
+        value = row[c - 1] if len(row) >= c else None
+        values[key] = _number(value, rule.type, _where(path, "rules", r, c), key, rule.minimum)
+        rows[key] = r
+    rules = Rules(**values)
+    if rules.active_points > n_candidates:
+        if "active_points" in rows:
+            where = _where(path, "rules", rows["active_points"], header["value"])
+        else:
+            where = _where(path, "rules")
+        raise ScenarioError(
+            f"{where}: active_points is {rules.active_points} but the map has only {n_candidates} "
+            "point candidates (code 'P')"
+        )
+    return rules
+
+
+def write_scenario(
+    path: str | Path,
+    map_codes: list[list[str]],
+    units: dict[str, UnitType] | None = None,
+    rules: dict[str, Any] | None = None,
+) -> None:
+    """Write a scenario workbook from a grid of tile codes, unit types and rule values.
+
+    Rules not given are written with their defaults, so the sheet lists every rule.
+    """
+    import openpyxl
+    from openpyxl.styles import Font
+    from openpyxl.utils import get_column_letter
+
+    units = units or DEFAULT_UNITS
+    rules = dict(rules or {})
+    unknown = set(rules) - set(RULES)
+    if unknown:
+        raise ValueError(f"unknown rules {sorted(unknown)} (known: {', '.join(RULES)})")
+    workbook = openpyxl.Workbook()
+    sheet = workbook.active
+    sheet.title = "map"
+    for r, row in enumerate(map_codes, start=1):
+        for c, code in enumerate(row, start=1):
+            sheet.cell(r, c, code)
+    for c in range(1, len(map_codes[0]) + 1):
+        sheet.column_dimensions[get_column_letter(c)].width = 4
+
+    unit_sheet = workbook.create_sheet("units")
+    unit_sheet.append(["unit", *UNIT_COLUMNS])
+    for unit in units.values():
+        unit_sheet.append([unit.name] + [getattr(unit, column) for column in UNIT_COLUMNS])
+
+    rule_sheet = workbook.create_sheet("rules")
+    rule_sheet.append(["rule", "value", "description"])
+    for key, rule in RULES.items():
+        value = rules.get(key, rule.default)
+        rule_sheet.append([key, int(value) if rule.type is bool else value, rule.description])
+    rule_sheet.column_dimensions["A"].width = 24
+    rule_sheet.column_dimensions["C"].width = 90
+
+    legend = workbook.create_sheet("legend")
+    legend.append(["code", "meaning (this sheet is not read)"])
+    for code, meaning in TILE_CODES.items():
+        legend.append([code, meaning])
+    legend.append([])
+    legend.append(["unit column", "meaning"])
+    for column, (_, _, description) in UNIT_COLUMNS.items():
+        legend.append([column, description])
+    for sheet_ in (unit_sheet, rule_sheet, legend):
+        for cell in sheet_[1]:
+            cell.font = Font(bold=True)
+    workbook.save(path)
+
+
+def template_map(height: int = 13, width: int = 13) -> list[list[str]]:
+    """A map grid with a stone border, one red spawn and one blue spawn."""
+    if height < MIN_MAP_SIZE or width < MIN_MAP_SIZE:
+        raise ValueError(f"a map must be at least {MIN_MAP_SIZE}x{MIN_MAP_SIZE}, got {height}x{width}")
+    grid = [["S" if r in (0, height - 1) or c in (0, width - 1) else "." for c in range(width)] for r in range(height)]
+    grid[1][1] = "R"
+    grid[height - 2][width - 2] = "B"
+    return grid
+
+
+def write_template(path: str | Path, height: int = 13, width: int = 13) -> None:
+    """Write a blank but valid scenario workbook to edit: every sheet, every rule, defaults."""
+    write_scenario(path, template_map(height, width))

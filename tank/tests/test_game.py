@@ -1,0 +1,279 @@
+"""Game rules on small hand-made maps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tank.game import DEAD_ZONE, action_direction, apply_move_mask
+from tank.game import DOWN as D
+from tank.game import LEFT as L
+from tank.game import RIGHT as R
+from tank.game import UP as U
+from tank.observation import ObservationBuilder
+from tank.scenario import BRICK, EMPTY
+
+# joystick actions [move_x, move_y, shoot]
+UP, RIGHT, DOWN, LEFT = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1)
+FIRE = (0, 0, 1)
+
+
+def act(game, **per_agent) -> np.ndarray:
+    """Action matrix for ``game`` with the named tanks' actions (the others stay still)."""
+    matrix = np.zeros((game.n_tanks, 3), dtype=np.float32)
+    names = [t.agent for t in game.tanks]
+    for agent, action in per_agent.items():
+        matrix[names.index(agent)] = action
+    return matrix
+
+
+def fire(direction):
+    return (direction[0], direction[1], 1.0)
+
+
+def test_action_direction_joystick():
+    assert action_direction(0.0, 0.0) is None
+    assert action_direction(DEAD_ZONE - 0.01, -(DEAD_ZONE - 0.01)) is None
+    assert action_direction(DEAD_ZONE, 0.0) == R
+    assert action_direction(-0.5, 0.4) == L
+    assert action_direction(0.2, 0.9) == U  # move_y > 0 is up
+    assert action_direction(0.1, -0.31) == D
+    assert action_direction(0.5, -0.5) == R  # a tie goes to the horizontal axis
+
+
+def test_tank_moves_one_tile_and_walls_block(make_game):
+    game = make_game(
+        """
+.....
+.R.W.
+.S...
+.....
+....B
+"""
+    )
+    red = game.tanks[0]
+    game.step(act(game, red_0=RIGHT))
+    assert (red.row, red.col, red.facing) == (1, 2, R)
+    game.step(act(game, red_0=RIGHT))  # brick ahead: turns, stays
+    assert (red.row, red.col) == (1, 2)
+    game.step(act(game, red_0=UP))
+    game.step(act(game, red_0=UP))  # map edge
+    assert (red.row, red.col, red.facing) == (0, 2, U)
+    game.step(act(game, red_0=LEFT))  # to (0, 1)
+    game.step(act(game, red_0=DOWN))  # to (1, 1)
+    game.step(act(game, red_0=DOWN))  # stone at (2, 1): faces down, stays
+    assert (red.row, red.col, red.facing) == (1, 1, D)
+
+
+def test_tanks_never_share_a_tile(make_game):
+    game = make_game(
+        """
+R.B..
+.....
+.....
+.....
+.....
+"""
+    )
+    red, blue = game.tanks
+    game.step(act(game, red_0=RIGHT, blue_0=LEFT))  # both want (0, 1): neither moves
+    assert (red.col, blue.col) == (0, 2)
+    game.step(act(game, red_0=RIGHT))
+    assert red.col == 1
+    game.step(act(game, red_0=RIGHT, blue_0=DOWN))  # blue leaves, but red may not enter a tile held at step start
+    assert (red.col, blue.row, blue.col) == (1, 1, 2)
+
+
+def test_move_interval(make_game):
+    game = make_game("R....\n.....\n.....\n.....\n....B", tank={"move_interval": 2})
+    red = game.tanks[0]
+    cols = []
+    for _ in range(4):
+        game.step(act(game, red_0=RIGHT))
+        cols.append(red.col)
+    assert cols == [1, 1, 2, 2]
+
+
+def test_cooldown_and_bullet_speed(make_game):
+    game = make_game("R....\n.....\n.....\n.....\n.....\n.....\n.....\n.....\n.....\n....B", tank={"fire_cooldown": 3})
+    red = game.tanks[0]
+    game.step(act(game, red_0=(0, -1, 1)))  # moves down to (1, 0), then fires down
+    assert [(b.row, b.col) for b in game.bullets] == [(3, 0)]  # 2 tiles in its first step
+    assert red.cooldown == 2
+    shots = [True]
+    for _ in range(6):
+        game.step(act(game, red_0=FIRE))
+        shots.append(any(b.row == 3 for b in game.bullets))  # only a bullet fired this step is at row 3
+    assert shots == [True, False, False, True, False, False, True]  # every fire_cooldown = 3 steps
+
+
+def test_bullet_destroys_brick_and_stone_stops_it(make_game):
+    game = make_game(
+        """
+R.W.S.
+......
+......
+......
+......
+.....B
+"""
+    )
+    game.step(act(game, red_0=fire(RIGHT)))  # moves to (0,1), bullet hits the brick at (0,2)
+    assert game.terrain[0, 2] == EMPTY and not game.bullets
+    assert game.layers[1, 12, 14] == 0.0 and game.move_mask(0)[R] == 1
+    for _ in range(6):  # the default cooldown of 4 lets it fire again at the 4th step
+        game.step(act(game, red_0=FIRE))
+    assert game.terrain[0, 4] != EMPTY and not game.bullets  # stone survives
+    assert (game.tanks[0].row, game.tanks[0].col) == (0, 1)
+
+
+def test_damage_kill_and_rewards(make_game):
+    rules = {"reward_damage": 0.5, "reward_kill": 3.0, "reward_damage_taken": -0.25, "reward_death": -2.0,
+             "reward_win": 10.0, "reward_loss": -10.0, "win_destroy_tanks": 1}
+    game = make_game("R.B..\n.....\n.....\n.....\n.....", rules=rules, tank={"hp": 2.0, "bullet_damage": 1.5})
+    red, blue = game.tanks
+    rewards = game.step(act(game, red_0=fire(RIGHT)))
+    assert blue.hp == 0.5
+    assert rewards == pytest.approx([0.5 * 1.5, -0.25 * 1.5])
+    for _ in range(4):
+        rewards = game.step(act(game, red_0=FIRE))
+    assert blue.hp == 0.0 and not blue.alive  # 1.5 damage on 0.5 HP: HP stops at 0
+    assert game.tank_at[blue.row][blue.col] == -1
+    # 0.5 HP of damage, the kill, and the win for red; blue: damage taken and death (no loss: it is dead)
+    assert rewards == pytest.approx([0.5 * 0.5 + 3.0 + 10.0, -0.25 * 0.5 - 2.0])
+    assert game.over and game.winner == 0
+
+
+def test_friendly_fire_off_and_on(make_game):
+    text = "R.R..\n.....\n.....\n.....\n....B"
+    game = make_game(text)
+    game.step(act(game, red_0=fire(RIGHT)))
+    assert game.tanks[1].hp == game.tanks[1].max_hp and not game.bullets
+    game = make_game(text, rules={"friendly_fire": 1})
+    game.step(act(game, red_0=fire(RIGHT)))
+    assert game.tanks[1].hp < game.tanks[1].max_hp
+
+
+@pytest.mark.parametrize("collide", [1, 0])
+def test_opposing_bullets_collide(make_game, collide):
+    game = make_game("R.....B\n.......\n.......\n.......\n.......", rules={"bullets_collide": collide},
+                     tank={"bullet_speed": 1})
+    game.tanks[0].facing, game.tanks[1].facing = R, L
+    game.step(act(game, red_0=FIRE, blue_0=FIRE))  # bullets at cols 1 and 5
+    for _ in range(6):
+        game.step(act(game))
+    damaged = [t.hp < t.max_hp for t in game.tanks]
+    assert damaged == ([False, False] if collide else [True, True])
+
+
+def test_base_destruction_wins(make_game):
+    game = make_game("R.b..\n.....\n.....\n.....\nB...r", rules={"reward_base_destroyed": 4.0, "reward_win": 1.0},
+                     base={"hp": 1.0})
+    rewards = game.step(act(game, red_0=fire(RIGHT)))
+    assert not game.bases[1].alive and game.over and game.winner == 0
+    assert rewards[0] == pytest.approx(0.2 * 1.0 + 4.0 + 1.0) and rewards[1] == pytest.approx(-5.0)
+    assert game.blocked[1][3] == 0  # the ruin is passable
+
+
+def test_draw_at_time_limit(make_game):
+    game = make_game("R....\n.....\n.....\n.....\n....B", rules={"max_steps": 3, "reward_draw": -0.5})
+    for _ in range(2):
+        assert game.step(act(game)) == [0.0, 0.0]
+    assert game.step(act(game)) == [-0.5, -0.5]
+    assert game.truncated and not game.over and game.winner == -1
+    with pytest.raises(RuntimeError, match="reset"):
+        game.step(act(game))
+
+
+def test_scoring_point_touch_and_respawn(make_game):
+    game = make_game("RP..P\n.....\n..P..\n.....\n.....", rules={"active_points": 1, "reward_point": 2.0,
+                                                                "reward_point_distance": 0.1}, seed=1)
+    game.points[:] = [(0, 1)]
+    game._point_distance[0] = 1
+    rewards = game.step(act(game, red_0=RIGHT))
+    assert rewards[0] == pytest.approx(2.0 + 0.1 * 1)
+    assert game.points[0] in [(0, 4), (2, 2)]
+    expected = min(abs(0 - r) + abs(1 - c) for r, c in game.points)
+    rewards = game.step(act(game, red_0=LEFT))  # one tile away from the new point
+    assert rewards[0] == pytest.approx(0.1 * (expected - (expected + 1)))
+
+
+def test_point_respawns_on_a_free_candidate(make_game):
+    for seed in range(10):
+        game = make_game("RP.B.\n.....\n...P.\n..P..\n.....", rules={"active_points": 2}, seed=seed)
+        game.points[:] = [(0, 1), (3, 2)]
+        game.step(act(game, red_0=RIGHT))
+        assert sorted(game.points) == [(2, 3), (3, 2)]  # not the collected tile, not an active point
+
+
+def test_move_mask_and_masked_action(make_game):
+    game = make_game("SR...\n.W...\n.....\n.....\n....B")
+    mask = game.move_mask(0)
+    assert mask.tolist() == [0, 1, 0, 0]  # up: edge, right: free, down: brick, left: stone
+    assert apply_move_mask(np.array([-0.9, -0.5, 1.0]), mask).tolist() == [0.0, 0.0, 1.0]
+    assert apply_move_mask(np.array([0.9, -0.5, 1.0]), mask).tolist() == [pytest.approx(0.9), 0.0, 1.0]
+
+
+def test_observation_image_is_centred_and_off_map_is_stone(make_game):
+    game = make_game("R.W..\n.....\n..S..\n.....\n....B")
+    builder = ObservationBuilder(game.scenario)
+    red_obs, blue_obs = builder.observe(game, [0, 1])
+    features, image = builder.layout.split(red_obs)
+    stone, brick, friends, enemies = image[0], image[1], image[2], image[3]
+    assert friends[12, 12] == 1 and friends.sum() == 1
+    assert enemies[12 + 4, 12 + 4] == 1 and enemies.sum() == 1
+    assert brick[12, 14] == 1 and stone[14, 14] == 1
+    assert stone[11, 12] == 1 and stone[12, 11] == 1  # off the map
+    assert stone[12:17, 12:17].sum() == 1  # the map itself has one stone tile
+    _, blue_image = builder.layout.split(blue_obs)
+    assert blue_image[2, 12, 12] == 1 and blue_image[3, 8, 8] == 1  # channels follow the observer's team
+    own, enemy = features[builder.layout.slot_offset("friendly_tanks") // 11], features[-1]
+    assert own[:6].tolist() == [1, 1, 0, 0, 0, 0] and own[6:10].tolist() == [0, 0, 1, 0]
+    assert enemy[:6].tolist() == [1, 1, 1, 1, 1, 1]
+
+
+def test_bullets_show_in_observation(make_game):
+    game = make_game("R....\n.....\n.....\n.....\n.....\n.....\n....B", tank={"bullet_speed": 1})
+    game.tanks[0].facing = D
+    game.step(act(game, red_0=FIRE))
+    builder = ObservationBuilder(game.scenario)
+    _, image = builder.layout.split(builder.observe(game, [0])[0])
+    assert image[4, 13, 12] == 1 and image[4].sum() == 1 and image[5].sum() == 0
+    state = builder.state(game)
+    assert state.shape == (builder.state_size,)
+    assert game.terrain[1, 0] == EMPTY and game.terrain.dtype == np.int8 and BRICK == 1
+
+
+def test_hard_bot_turns_to_an_enemy_in_line_and_fires(make_game):
+    from tank.bots import ScriptedBot
+
+    game = make_game("R...B\n.....\n..S..\n.....\n....b")
+    action = ScriptedBot("hard", seed=0).act(game, 1)  # blue at (0, 4), red straight left
+    assert action.dtype == np.float32 and action.tolist() == [-1.0, 0.0, 1.0]
+    game = make_game("R.S.B\n.....\n.....\n.....\n.....")  # stone between: no shot, approach instead
+    assert ScriptedBot("hard", seed=0).act(game, 1)[2] < 0
+
+
+def test_bots_beat_random_play_and_hard_wins_faster():
+    from tank import battle_v0
+
+    wins, steps = {}, {}
+    for difficulty in ("easy", "hard"):
+        env = battle_v0.parallel_env(bot_difficulty=difficulty)
+        rng = np.random.default_rng(0)
+        wins[difficulty] = steps[difficulty] = 0
+        for episode in range(6):
+            env.reset(seed=episode)
+            while env.agents:
+                env.step({a: rng.uniform(-1, 1, 3).astype(np.float32) for a in env.agents})
+            wins[difficulty] += env.game.winner == 1
+            steps[difficulty] += env.game.step_count
+    assert wins["hard"] == 6 and wins["easy"] >= 4
+    assert steps["hard"] * 2 < steps["easy"]
+
+
+def test_unknown_bot_difficulty():
+    from tank.bots import ScriptedBot
+
+    with pytest.raises(ValueError, match="difficulty 'expert'"):
+        ScriptedBot("expert")

@@ -1,0 +1,200 @@
+"""Scenario workbooks: the shipped ones load, the template is valid, malformed ones fail
+with errors that name the sheet and cell, and the CLI works."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import openpyxl
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import tank
+from tank.scenario import BRICK, STONE, ScenarioError, load_scenario, template_map, write_scenario, write_template
+from tank.scenario_cli import main as cli
+
+SCENARIO_DIR = Path(tank.__file__).parent / "scenarios"
+SHIPPED = sorted(SCENARIO_DIR.glob("*.xlsx"))
+
+
+def test_shipped_scenarios_load():
+    names = {path.stem for path in SHIPPED}
+    assert {"scoring", "battle"} <= names and len(names) >= 4
+    for path in SHIPPED:
+        scenario = load_scenario(path)
+        assert scenario.spawns[0], path
+
+
+def test_paper_scoring_scenario_matches_the_paper():
+    scenario = load_scenario(SCENARIO_DIR / "scoring.xlsx")
+    assert len(scenario.spawns[0]) == 3 and not scenario.spawns[1]
+    assert len(scenario.point_candidates) == 10
+    assert scenario.rules.active_points == 3
+    assert scenario.rules.max_steps == 500
+    assert scenario.rules.reward_point == 2.0
+
+
+def test_paper_battle_scenario_has_two_teams_with_bases():
+    scenario = load_scenario(SCENARIO_DIR / "battle.xlsx")
+    assert [len(s) for s in scenario.spawns] == [3, 3]
+    assert all(base is not None for base in scenario.bases)
+
+
+def test_shipped_workbooks_match_their_generator(tmp_path, monkeypatch):
+    """The committed .xlsx files are what build_scenarios.py writes (so they can be rebuilt)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("build_scenarios", SCENARIO_DIR / "build_scenarios.py")
+    builder = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(builder)
+    for name, (text, rules) in builder.SCENARIOS.items():
+        rebuilt = tmp_path / f"{name}.xlsx"
+        write_scenario(rebuilt, builder.grid(text), rules=rules)
+        a, b = load_scenario(rebuilt), load_scenario(SCENARIO_DIR / f"{name}.xlsx")
+        assert np.array_equal(a.terrain, b.terrain) and a.spawns == b.spawns and a.bases == b.bases
+        assert a.point_candidates == b.point_candidates and a.rules == b.rules and a.units == b.units
+
+
+def test_tile_codes_are_read(tmp_path):
+    grid = template_map(6, 7)
+    grid[2][2], grid[2][3], grid[3][3], grid[1][4] = "w", " s ", "P", "RB"
+    grid[4][2] = None
+    path = tmp_path / "codes.xlsx"
+    write_scenario(path, grid)
+    scenario = load_scenario(path)
+    assert scenario.terrain[2, 2] == BRICK and scenario.terrain[2, 3] == STONE and scenario.terrain[4, 2] == 0
+    assert scenario.point_candidates == ((3, 3),)
+    assert scenario.bases == ((1, 4), None)
+    assert scenario.spawns == (((1, 1),), ((4, 5),))
+
+
+def test_template_is_valid_and_cli_writes_it(tmp_path, capsys):
+    path = tmp_path / "template.xlsx"
+    assert cli(["template", str(path), "--height", "9", "--width", "11"]) == 0
+    scenario = load_scenario(path)
+    assert (scenario.height, scenario.width) == (9, 11)
+    assert cli(["template", str(path)]) == 1  # refuses to overwrite
+    assert cli(["validate", str(path)]) == 0
+    assert "OK" in capsys.readouterr().out
+
+
+def test_units_and_rules_sheets_are_data(tmp_path):
+    path = tmp_path / "edit.xlsx"
+    write_template(path)
+    workbook = openpyxl.load_workbook(path)
+    units = workbook["units"]
+    units.append(["blue_tank", 7, 2, 3, 1, 2.5])
+    rules = workbook["rules"]
+    for row in rules.iter_rows(min_row=2):
+        if row[0].value == "max_steps":
+            row[1].value = 77
+        if row[0].value == "friendly_fire":
+            row[1].value = 1
+    workbook.save(path)
+    scenario = load_scenario(path)
+    assert scenario.rules.max_steps == 77 and scenario.rules.friendly_fire is True
+    assert scenario.tank_type(1).hp == 7 and scenario.tank_type(1).move_interval == 2
+    assert scenario.tank_type(0).hp == 3  # red keeps the generic "tank" row
+
+
+def _broken(tmp_path, edit) -> Path:
+    """A template workbook changed by ``edit(workbook)``."""
+    path = tmp_path / "broken.xlsx"
+    write_template(path, 8, 8)
+    workbook = openpyxl.load_workbook(path)
+    edit(workbook)
+    workbook.save(path)
+    return path
+
+
+def _set_all(sheet, **cells):
+    """An edit that writes ``cells`` (e.g. ``C4="Q"``) into ``sheet``."""
+
+    def edit(workbook):
+        for cell, value in cells.items():
+            workbook[sheet][cell] = value
+
+    return edit
+
+
+def _set(sheet, cell, value):
+    return _set_all(sheet, **{cell: value})
+
+
+def _set_rule(key, value):
+    def edit(workbook):
+        for row in workbook["rules"].iter_rows(min_row=2):
+            if row[0].value == key:
+                row[1].value = value
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda wb: wb.remove(wb["units"]), r"missing sheet 'units'"),
+        (lambda wb: wb.remove(wb["map"]), r"missing sheet 'map'"),
+        (_set("map", "C4", "Q"), r"sheet 'map' cell C4: unknown tile code 'Q'"),
+        (_set_all("map", C3="BB", E6="bb"), r"sheet 'map' cell E6: second blue base.*C3"),
+        (_set("map", "B2", "."), r"sheet 'map'.*no red tank spawn"),
+        (_set_all("map", G7=".", D4="BB"), r"sheet 'map' cell D4: blue base but no blue tank"),
+        (_set("units", "B2", "lots"), r"sheet 'units' cell B2: tank hp must be a number, got 'lots'"),
+        (_set("units", "B2", -1), r"sheet 'units' cell B2: tank hp must be at least"),
+        (_set("units", "C2", 1.5), r"sheet 'units' cell C2: tank move_interval must be a whole number"),
+        (_set("units", "A2", "plane"), r"sheet 'units' cell A2: unknown unit type 'plane'"),
+        (_set("units", "B1", "health"), r"sheet 'units' row 1: missing column 'hp'"),
+        (_set_rule("max_steps", "many"), r"sheet 'rules' cell B2: max_steps must be a number"),
+        (_set_rule("friendly_fire", 2), r"sheet 'rules' cell B\d+: friendly_fire must be 0 or 1"),
+        (_set_rule("active_points", 2), r"sheet 'rules' cell B\d+: active_points is 2 but the map has only 0"),
+        (_set("rules", "A5", "gravity"), r"sheet 'rules' cell A5: unknown rule 'gravity'"),
+    ],
+)
+def test_malformed_workbook_names_sheet_and_cell(tmp_path, edit, message):
+    path = _broken(tmp_path, edit)
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(path)
+    assert cli(["validate", str(path)]) == 1
+
+
+def test_map_too_small(tmp_path):
+    path = tmp_path / "small.xlsx"
+    write_scenario(path, [["R", ".", "."], [".", ".", "."], [".", ".", "B"]])
+    with pytest.raises(ScenarioError, match=r"sheet 'map'.*3x3 tiles, the minimum is 5x5"):
+        load_scenario(path)
+
+
+def test_not_a_workbook(tmp_path):
+    path = tmp_path / "junk.xlsx"
+    path.write_text("not a spreadsheet")
+    with pytest.raises(ScenarioError, match="not a readable .xlsx"):
+        load_scenario(path)
+    with pytest.raises(ScenarioError, match="no such scenario file"):
+        load_scenario(tmp_path / "missing.xlsx")
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    height=st.integers(5, 9),
+    width=st.integers(5, 9),
+    data=st.data(),
+)
+def test_map_round_trip(tmp_path_factory, height, width, data):
+    """Any valid grid written to a workbook loads back as the same terrain, spawns, bases and points."""
+    codes = data.draw(st.lists(st.sampled_from([".", "W", "S", "P", "B", "w", " s", None]),
+                               min_size=height * width, max_size=height * width))
+    grid = [codes[r * width:(r + 1) * width] for r in range(height)]
+    grid[0][0] = "R"
+    grid[-1][-1] = "."  # the used range ends at the last non-blank row and column
+    path = tmp_path_factory.mktemp("round_trip") / "map.xlsx"
+    write_scenario(path, grid)
+    scenario = load_scenario(path)
+    code = [[(c or ".").strip().upper() for c in row] for row in grid]
+    assert (scenario.height, scenario.width) == (height, width)
+    assert np.array_equal(scenario.terrain == BRICK, np.array(code) == "W")
+    assert np.array_equal(scenario.terrain == STONE, np.array(code) == "S")
+    assert scenario.spawns[0] == ((0, 0),)
+    assert scenario.spawns[1] == tuple((r, c) for r in range(height) for c in range(width) if code[r][c] == "B")
+    assert scenario.point_candidates == tuple((r, c) for r in range(height) for c in range(width) if code[r][c] == "P")
