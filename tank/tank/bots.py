@@ -50,7 +50,8 @@ class ScriptedBot:
         if not _free(game, tank, heading) or self.rng.random() < 0.1:
             heading = int(self.rng.integers(4))
         self._heading[tank.index] = heading
-        sighted = _enemy_in_line(game, tank, _enemies(game, tank)) == heading  # the shot leaves after the turn to heading
+        # the shot leaves after the turn to heading
+        sighted = _enemy_in_line(game, tank, _enemies(game, tank)) == heading
         return heading, sighted and self.rng.random() < 0.5
 
     def _hunt(self, game: Game, tank: Tank) -> tuple[int, bool]:
@@ -64,7 +65,8 @@ class ScriptedBot:
         dr, dc = target[0] - tank.row, target[1] - tank.col
         vertical = (abs(dr), DOWN if dr > 0 else UP)
         horizontal = (abs(dc), RIGHT if dc > 0 else LEFT)
-        by_distance = (vertical, horizontal) if vertical[0] >= horizontal[0] else (horizontal, vertical)  # longer axis first
+        # the longer axis first (the vertical one on a tie)
+        by_distance = (vertical, horizontal) if vertical[0] >= horizontal[0] else (horizontal, vertical)
         preferred = [direction for delta, direction in by_distance if delta]
         for direction in preferred:
             ahead = _ahead(game, tank, direction)

@@ -99,6 +99,7 @@ class TankEnv(ParallelEnv):
         self.state_space = spaces.Box(-1.0, 1.0, (self._observations.state_size,), np.float32)
         self._commands = [[0.0, 0.0, 0.0] for _ in range(self.game.n_tanks)]  # rows of dead tanks are ignored
         self._rows_cache: dict[tuple[str, ...], tuple[list[int], bool]] = {}
+        self._agent_sets: dict[tuple[str, ...], frozenset[str]] = {}
         self._bot: ScriptedBot | None = None
         self._renderer = None
         self.agents: list[str] = []
@@ -182,6 +183,14 @@ class TankEnv(ParallelEnv):
             cached = self._rows_cache[key] = (rows, rows == list(range(len(rows))))
         return cached
 
+    def _agent_set(self, agents: list[str]) -> frozenset[str]:
+        """``frozenset(agents)``, cached like :meth:`_rows_of`."""
+        key = tuple(agents)
+        agent_set = self._agent_sets.get(key)
+        if agent_set is None:
+            agent_set = self._agent_sets[key] = frozenset(agents)
+        return agent_set
+
     def _tank_commands(self, actions: dict[str, Any], agents: list[str], rows: list[int]) -> list:
         """Every tank's [move_x, move_y, shoot] as python floats, in tank order: the agents'
         checked actions (masked with ``apply_action_mask``) and the bot's decisions."""
@@ -205,7 +214,7 @@ class TankEnv(ParallelEnv):
         """The agents' actions as one float32 (len(agents), 3) array; raise naming the agent on bad input."""
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
-        if len(actions) != len(agents) or not all(agent in actions for agent in agents):
+        if actions.keys() != self._agent_set(agents):
             self._raise_agent_mismatch(actions)
         try:
             stacked = np.array([actions[agent] for agent in agents], dtype=np.float32)

@@ -85,11 +85,15 @@ class Base:
 class Bullet:
     """A bullet in flight."""
 
-    __slots__ = ("team", "owner", "row", "col", "facing", "speed", "damage", "alive", "prev_row", "prev_col")
+    __slots__ = (
+        "team", "owner", "row", "col", "facing", "row_step", "col_step", "speed", "damage", "alive",
+        "prev_row", "prev_col",
+    )
 
     def __init__(self, tank: Tank):
         self.team, self.owner = tank.team, tank.index
         self.row, self.col, self.facing = tank.row, tank.col, tank.facing
+        self.row_step, self.col_step = ROW_STEP[tank.facing], COL_STEP[tank.facing]  # per tile flown
         self.prev_row, self.prev_col = tank.row, tank.col
         self.speed, self.damage = tank.unit.bullet_speed, tank.unit.bullet_damage
         self.alive = True
@@ -120,59 +124,51 @@ class Game:
         speeds = {scenario.tank_type(team).bullet_speed for team in self.teams_present}
         self._bullet_speed = speeds.pop() if len(speeds) == 1 else 0  # sub-steps per step when all tanks agree
         self._base_tiles = {where for where in scenario.bases if where is not None}
+        self._padded_width = self.width + 2 * pad
+        self._layer_size = size = (self.height + 2 * pad) * self._padded_width
+        # flat offsets of team t's (unit or bullet) layer in (red view, blue view) of views.reshape(-1)
+        self._unit_offsets = [((UNIT_LAYER + t) * size, (N_LAYERS + UNIT_LAYER + 1 - t) * size) for t in (0, 1)]
+        self._bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
+        self._start: tuple | None = None  # see _start_map
+        self._tank_teams = [team for team in (0, 1) for _ in scenario.spawns[team]]  # team of tanks[i]
         self.rng = np.random.default_rng()
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator) -> None:
         """Put every unit at its start and choose the first active points with ``rng``."""
-        sc, p = self.scenario, self.pad
+        sc = self.scenario
         self.rng = rng
-        self.terrain = sc.terrain.copy()
         self.step_count = 0
         self.scores = [0.0, 0.0]
         self.winner: int | None = None  # team id, -1 for a draw, None while undecided
         self.over = False
+        if self._start is None:
+            self._start = self._start_map()
+        terrain, blocked, tank_at, views, mask_table = self._start  # copied: the game changes them
+        self.terrain = terrain.copy()
         # Hot per-tile lookups use nested python lists: reading one element of a list is several
         # times faster than of a numpy array. ``terrain`` (numpy) is kept in step with
         # ``terrain_rows`` ([row][col]) and ``terrain_columns`` ([col][row]), read-only outside.
-        self.terrain_rows = self.terrain.tolist()
-        self.terrain_columns = self.terrain.T.tolist()
-        self.tank_at = [[-1] * self.width for _ in range(self.height)]  # tank index or -1, [row][col]
-        # blocked: off-map, brick, stone or a live base, [row + 1][col + 1] (padded by one tile)
-        edge = [1] * (self.width + 2)
-        self.blocked = [edge] + [[1] + [int(v != EMPTY) for v in row] + [1] for row in self.terrain_rows] + [list(edge)]
-        self.views = np.zeros((2, N_LAYERS, self.height + 2 * p, self.width + 2 * p), dtype=np.float32)
-        self.views[:, STONE_LAYER] = 1.0  # off the map counts as stone
-        self.views[:, STONE_LAYER, p:-p, p:-p] = self.terrain == STONE
-        self.views[:, BRICK_LAYER, p:-p, p:-p] = self.terrain == BRICK
+        self.terrain_rows = terrain.tolist()
+        self.terrain_columns = terrain.T.tolist()
+        self.blocked = [row[:] for row in blocked]
+        self.tank_at = [row[:] for row in tank_at]
+        self.views = views.copy()
         self.layers = self.views[0]
-        # _mark writes single cells through a flat view: one int index is ~2x faster than four
-        self._flat_views = self.views.reshape(-1)
-        self._padded_width = self.width + 2 * p
-        self._layer_size = size = (self.height + 2 * p) * self._padded_width
-        # flat offsets of team t's (unit or bullet) layer in (red view, blue view)
-        self._unit_offsets = [((UNIT_LAYER + t) * size, (N_LAYERS + UNIT_LAYER + 1 - t) * size) for t in (0, 1)]
-        self._bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
+        self._flat_views = self.views.reshape(-1)  # _mark writes single cells: one int index is ~2x faster than four
+        self._mask_table = mask_table.copy()
 
         self.tanks: list[Tank] = []
         for team in (0, 1):
             for k, (r, c) in enumerate(sc.spawns[team]):
                 facing = UP if r >= self.height / 2 else DOWN  # face the middle of the map
-                tank = Tank(len(self.tanks), f"{TEAM_NAMES[team]}_{k}", team, r, c, facing, sc.tank_type(team))
-                self.tanks.append(tank)
-                self.tank_at[r][c] = tank.index
-                self._mark(UNIT_LAYER, team, r, c, 1.0)
-        self.bases: list[Base] = []
-        for team, where in enumerate(sc.bases):
-            if where is not None:
-                base = Base(team, where[0], where[1], sc.base_type(team))
-                self.bases.append(base)
-                self.blocked[where[0] + 1][where[1] + 1] = 1
-                self._mark(UNIT_LAYER, team, where[0], where[1], 1.0)
-        # move masks of every tile (row * width + col), kept in step with ``blocked`` by _set_blocked
-        b = np.array(self.blocked, dtype=np.int8)
-        free = 1 - np.stack((b[:-2, 1:-1], b[1:-1, 2:], b[2:, 1:-1], b[1:-1, :-2]), axis=-1)  # up, right, down, left
-        self._mask_table = free.reshape(-1, 4)
+                agent = f"{TEAM_NAMES[team]}_{k}"
+                self.tanks.append(Tank(len(self.tanks), agent, team, r, c, facing, sc.tank_type(team)))
+        self.bases: list[Base] = [
+            Base(team, where[0], where[1], sc.base_type(team))
+            for team, where in enumerate(sc.bases)
+            if where is not None
+        ]
         self.live_tanks = list(self.tanks)  # read-only outside; rebuilt after a step in which a tank died
         self._live_per_team = [sum(t.team == team for t in self.tanks) for team in (0, 1)]
         self._base_lost = [False, False]
@@ -182,8 +178,37 @@ class Game:
         n_active = self.rules.active_points
         chosen = rng.choice(len(sc.point_candidates), size=n_active, replace=False) if n_active else []
         self.points: list[tuple[int, int]] = [sc.point_candidates[i] for i in chosen]
-        self._distance_memo: dict[tuple[int, int], int] = {}  # tile -> distance to the nearest point
+        self._measure_point_distances()
         self._point_distance = [self._nearest_point_distance(t) for t in self.tanks]
+
+    def _start_map(self) -> tuple:
+        """The map at the start of every episode (it depends on the scenario only), built once:
+        (terrain, blocked, tank_at, views, move-mask table)."""
+        sc, p = self.scenario, self.pad
+        terrain = sc.terrain.copy()
+        tank_at = [[-1] * self.width for _ in range(self.height)]  # tank index or -1, [row][col]
+        # blocked: off-map, brick, stone or a live base, [row + 1][col + 1] (padded by one tile)
+        edge = [1] * (self.width + 2)
+        self.blocked = [edge] + [[1] + [int(v != EMPTY) for v in row] + [1] for row in terrain.tolist()] + [list(edge)]
+        self.views = np.zeros((2, N_LAYERS, self.height + 2 * p, self.width + 2 * p), dtype=np.float32)
+        self.views[:, STONE_LAYER] = 1.0  # off the map counts as stone
+        self.views[:, STONE_LAYER, p:-p, p:-p] = terrain == STONE
+        self.views[:, BRICK_LAYER, p:-p, p:-p] = terrain == BRICK
+        self._flat_views = self.views.reshape(-1)
+        index = 0
+        for team in (0, 1):
+            for r, c in sc.spawns[team]:
+                tank_at[r][c] = index
+                index += 1
+                self._mark(UNIT_LAYER, team, r, c, 1.0)
+        for team, where in enumerate(sc.bases):
+            if where is not None:
+                self.blocked[where[0] + 1][where[1] + 1] = 1
+                self._mark(UNIT_LAYER, team, where[0], where[1], 1.0)
+        # move masks of every tile (row * width + col), kept in step with ``blocked`` by _set_blocked
+        b = np.array(self.blocked, dtype=np.int8)
+        free = 1 - np.stack((b[:-2, 1:-1], b[1:-1, 2:], b[2:, 1:-1], b[1:-1, :-2]), axis=-1)  # up, right, down, left
+        return terrain, self.blocked, tank_at, self.views, free.reshape(-1, 4)
 
     # ------------------------------------------------------------------ queries
     def move_mask(self, index: int) -> np.ndarray:
@@ -199,7 +224,10 @@ class Game:
 
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
-        b, r, c = self.blocked, tank.row + 1, tank.col + 1
+        return self._free_at(tank.row, tank.col)
+
+    def _free_at(self, row: int, col: int) -> tuple[int, int, int, int]:
+        b, r, c = self.blocked, row + 1, col + 1  # blocked is padded by one tile
         return 1 - b[r - 1][c], 1 - b[r][c + 1], 1 - b[r + 1][c], 1 - b[r][c - 1]
 
     def mask_move(self, index: int, action: np.ndarray) -> np.ndarray:
@@ -207,12 +235,23 @@ class Game:
         return apply_move_mask(action, self.move_mask(index))
 
     def _nearest_point_distance(self, tank: Tank) -> int:
-        here = (tank.row, tank.col)
-        distance = self._distance_memo.get(here)
-        if distance is None:  # the memo is cleared whenever a point moves
-            row, col = here
-            distance = self._distance_memo[here] = min([abs(row - r) + abs(col - c) for r, c in self.points], default=0)
-        return distance
+        return self._point_distances()[tank.row][tank.col]
+
+    def _point_distances(self) -> list[list[int]]:
+        """``[row][col]``: Manhattan distance (tiles) to the nearest active point, 0 without points.
+        Points move only when collected, so the table is rebuilt only when ``points`` changed."""
+        if self.points != self._measured_points:
+            self._measure_point_distances()
+        return self._distance_to_points
+
+    def _measure_point_distances(self) -> None:
+        self._measured_points = list(self.points)
+        rows, cols = np.arange(self.height)[:, None], np.arange(self.width)[None, :]
+        distance = np.zeros((self.height, self.width), dtype=np.int64)
+        for k, (r, c) in enumerate(self.points):
+            to_point = np.abs(rows - r) + np.abs(cols - c)
+            distance = to_point if k == 0 else np.minimum(distance, to_point)
+        self._distance_to_points = distance.tolist()
 
     def _set_blocked(self, r: int, c: int, value: int) -> None:
         """Mark tile (r, c) as blocking tanks (1) or not (0), and update its neighbours' move masks."""
@@ -223,8 +262,7 @@ class Game:
                 self._update_mask(nr, nc)
 
     def _update_mask(self, r: int, c: int) -> None:
-        b = self.blocked
-        self._mask_table[r * self.width + c] = (1 - b[r][c + 1], 1 - b[r + 1][c + 2], 1 - b[r + 2][c + 1], 1 - b[r + 1][c])
+        self._mask_table[r * self.width + c] = self._free_at(r, c)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray | list) -> list[float]:
@@ -263,8 +301,8 @@ class Game:
         self._check_outcome()
         if any(rewards):
             team_sums = [0.0, 0.0]
-            for tank in self.tanks:
-                team_sums[tank.team] += rewards[tank.index]
+            for team, reward in zip(self._tank_teams, rewards):
+                team_sums[team] += reward
             self.scores[0] += team_sums[0]
             self.scores[1] += team_sums[1]
             if self.rules.shared_reward:
@@ -278,6 +316,7 @@ class Game:
 
     def _move(self, live: list[Tank], actions: list) -> None:
         claims: dict[tuple[int, int], Tank | None] = {}  # tile -> the one tank that wants it, None if contested
+        flat, width, p = self._flat_views, self._padded_width, self.pad
         for tank in live:
             move_x, move_y, _ = actions[tank.index]
             direction = action_direction(move_x, move_y)
@@ -295,12 +334,16 @@ class Game:
                 continue  # two tanks want the same tile: neither moves
             self.tank_at[tank.row][tank.col] = -1
             self.tank_at[r][c] = tank.index
-            self._move_unit_mark(tank.team, tank.row, tank.col, r, c)
+            # move the unit mark in both views (what _mark does, inline: most steps move every tank)
+            red, blue = self._unit_offsets[tank.team]
+            old, new = (tank.row + p) * width + tank.col + p, (r + p) * width + c + p
+            flat[red + old] = flat[blue + old] = 0.0
+            flat[red + new] = flat[blue + new] = 1.0
             tank.row, tank.col = r, c
             tank.move_wait = tank.unit.move_interval
 
     def _collect_points(self, live: list[Tank]) -> None:
-        rules, rewards, points, memo = self.rules, self._rewards, self.points, self._distance_memo
+        rules, rewards, points, distances = self.rules, self._rewards, self.points, self._point_distances()
         previous = self._point_distance
         collected = []
         for tank in live:
@@ -309,9 +352,7 @@ class Game:
                 rewards[tank.index] += rules.reward_point
                 collected.append(here)
             # shaping against the points active during this step (a collected point counts as reached)
-            distance = memo.get(here)
-            if distance is None:
-                distance = self._nearest_point_distance(tank)
+            distance = distances[tank.row][tank.col]
             rewards[tank.index] += rules.reward_point_distance * (previous[tank.index] - distance)
             previous[tank.index] = distance
         for here in collected:
@@ -327,15 +368,16 @@ class Game:
         free = [q for q in others if self.tank_at[q[0]][q[1]] < 0]
         pool = free or others
         self.points[self.points.index(here)] = pool[int(self.rng.integers(len(pool)))] if pool else here
-        self._distance_memo.clear()
 
     def _fly_bullets(self, fired: list[Bullet]) -> None:
         # Walls and units hit during one sub-step are removed only after it, so that bullets
         # arriving together at a brick or tank are all stopped, whatever their list order.
         self._wrecks: list[tuple[int, int]] = []
         terrain, tank_at, base_tiles = self.terrain_rows, self.tank_at, self._base_tiles
-        for bullet in self.bullets:  # a tank may have driven onto a bullet already in flight
-            self._hit_at(bullet)
+        for b in self.bullets:  # a tank may have driven onto a bullet already in flight
+            # _hit_at only where something can stop the bullet (most tiles are empty)
+            if terrain[b.row][b.col] or tank_at[b.row][b.col] >= 0 or (b.row, b.col) in base_tiles:
+                self._hit_at(b)
         if self._wrecks:
             self._clear_wrecks()
         bullets = [b for b in self.bullets if b.alive] + fired
@@ -347,10 +389,9 @@ class Game:
                 b.prev_row, b.prev_col = b.row, b.col
                 if not b.alive or b.speed <= sub:
                     continue
-                b.row += ROW_STEP[b.facing]
-                b.col += COL_STEP[b.facing]
+                b.row += b.row_step
+                b.col += b.col_step
                 if 0 <= b.row < height and 0 <= b.col < width:
-                    # _hit_at only where something can stop the bullet (most tiles are empty)
                     if terrain[b.row][b.col] or tank_at[b.row][b.col] >= 0 or (b.row, b.col) in base_tiles:
                         self._hit_at(b)
                 else:
@@ -445,14 +486,6 @@ class Game:
             self._wrecks.append((base.row, base.col))
             if enemy:
                 self._rewards[b.owner] += self.rules.reward_base_destroyed
-
-    def _move_unit_mark(self, team: int, r: int, c: int, new_r: int, new_c: int) -> None:
-        """Move ``team``'s unit mark from tile (r, c) to (new_r, new_c) in both views (a move, see _mark)."""
-        flat, width, p = self._flat_views, self._padded_width, self.pad
-        red, blue = self._unit_offsets[team]
-        old, new = (r + p) * width + c + p, (new_r + p) * width + new_c + p
-        flat[red + old] = flat[blue + old] = 0.0
-        flat[red + new] = flat[blue + new] = 1.0
 
     def _mark(self, layer: int, team: int, r: int, c: int, value: float) -> None:
         """Set tile (r, c) of ``team``'s unit or bullet ``layer`` in both teams' views."""

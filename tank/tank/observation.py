@@ -126,6 +126,7 @@ class ObservationBuilder:
         self._size, self._image_shape = self.layout.size, self.layout.image_shape
         self._own_slot = self.layout.slot_offset("friendly_tanks") // SLOT_WIDTH
         self._points: tuple[tuple[int, int], ...] | None = None  # the points the table holds
+        self._base_hp: list[float] | None = None  # the base HPs the table holds
         self.state_size = self._zero_row * SLOT_WIDTH + N_LAYERS * scenario.height * scenario.width
 
     def _slot_rows_of(self, index: int) -> np.ndarray:
@@ -152,32 +153,35 @@ class ObservationBuilder:
     def _fill_table(self, game: Game) -> None:
         inv_row, inv_col = self._inv_row, self._inv_col
         table = self._table
-        alive = len(game.live_tanks) == self.n_tanks
+        alive = True  # every tank and base (points always are)
         # one conversion from a flat python list is cheaper than a numpy operation per column
         values: list[float] = []
         for t in game.tanks:
-            values += (
-                (1.0, t.hp / t.max_hp, t.row * inv_row, t.col * inv_col, 0.0, 0.0, *_ONE_HOT[t.facing],
-                 t.cooldown / t.unit.fire_cooldown)
-                if t.alive else _ZERO_SLOT
-            )
+            if t.alive:
+                values += (1.0, t.hp / t.max_hp, t.row * inv_row, t.col * inv_col, 0.0, 0.0, *_ONE_HOT[t.facing],
+                           t.cooldown / t.unit.fire_cooldown)
+            else:
+                values += _ZERO_SLOT
+                alive = False
         self._tank_features[:] = values
         if game.bases:
-            bases = [_ZERO_SLOT, _ZERO_SLOT]
-            for base in game.bases:
-                if base.alive:
-                    hp = base.hp / base.max_hp
-                    bases[base.team] = (1.0, hp, base.row * inv_row, base.col * inv_col) + _ZERO_SLOT[4:]
-                else:
-                    alive = False
-            table[self._base_row : self._base_row + 2] = bases
+            base_hp = [base.hp for base in game.bases]  # bases never move: their rows change with HP only
+            if base_hp != self._base_hp:
+                self._base_hp = base_hp
+                bases = [_ZERO_SLOT, _ZERO_SLOT]
+                for base in game.bases:
+                    if base.alive:
+                        hp = base.hp / base.max_hp
+                        bases[base.team] = (1.0, hp, base.row * inv_row, base.col * inv_col) + _ZERO_SLOT[4:]
+                table[self._base_row : self._base_row + 2] = bases
+            alive = alive and all(base_hp)  # a base is destroyed at 0 HP
         points = tuple(game.points)
         if points and points != self._points:  # points move only when collected
             self._points = points
             table[self._point_row : self._zero_row] = [
                 (1.0, 0.0, r * inv_row, c * inv_col) + _ZERO_SLOT[4:] for r, c in points
             ]
-        self._units_alive = alive  # every tank and base (points always are): no slot to zero for the dead
+        self._units_alive = alive  # then no slot needs zeroing for the dead
 
     def observe(self, game: Game, indices: list[int]) -> np.ndarray:
         """Observations of tanks ``indices``: float32 (len(indices), layout.size), a fresh array."""
@@ -191,7 +195,7 @@ class ObservationBuilder:
         k, n_features = len(indices), self._n_features
         out = np.empty((k, self._size), dtype=np.float32)
         features = out[:, :n_features].reshape(k, self._n_slots, SLOT_WIDTH)  # a view into out
-        np.take(self._table, rows, axis=0, out=features, mode="clip")  # rows are valid; "clip" avoids a buffer
+        self._table.take(rows, axis=0, out=features, mode="clip")  # rows are valid; "clip" avoids a buffer
         # relative positions: unit minus own tank (a destroyed tank: where it died); absent units stay 0
         tanks = game.tanks
         everyone_alive = self._units_alive
@@ -206,10 +210,10 @@ class ObservationBuilder:
             np.multiply(relative, features[:, :, :1], out=relative)
         images = out[:, n_features:].reshape(k, *self._image_shape)
         views = game.views
-        for k, index in enumerate(indices):
+        for j, index in enumerate(indices):
             tank = tanks[index]
             # views are padded by WINDOW // 2, so the window centred on the tank starts at (row, col)
-            images[k] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
+            images[j] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
         return out
 
     def state(self, game: Game) -> np.ndarray:

@@ -54,7 +54,23 @@ class InvariantChecker:
             if start is not None:  # None: fired this step
                 self._check_path(start, b)
         assert sum(i >= 0 for row in g.tank_at for i in row) == len(live)
+        self._check_move_masks(live)
+        # the python copies of the terrain that the rules and bots read stay equal to it
+        assert g.terrain_rows == terrain.tolist() and g.terrain_columns == terrain.T.tolist()
         self._snapshot()
+
+    def _check_move_masks(self, live):
+        """The move masks (kept up to date as bricks and bases fall) equal the ones recomputed
+        from the map: 0 toward the edge, a wall or a live base."""
+        g = self.game
+        bases = {(base.row, base.col) for base in g.bases if base.alive}
+        for t, mask in zip(live, g.move_masks([t.index for t in live])):
+            expected = []
+            for row, col in ((t.row + dr, t.col + dc) for dr, dc in zip(ROW_STEP, COL_STEP)):
+                inside = 0 <= row < g.height and 0 <= col < g.width
+                expected.append(int(inside and g.terrain[row, col] == EMPTY and (row, col) not in bases))
+            assert mask.tolist() == expected, t
+            assert g.move_mask(t.index).tolist() == expected, t
 
     def _check_path(self, start, b):
         """A bullet that survived a step flew straight, crossed no stone and no standing brick
