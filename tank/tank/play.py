@@ -243,7 +243,7 @@ def help_epilog() -> str:
             block("always:", GLOBAL_KEYS_LEGEND),
             "A player steers one tank at a time (yellow frame); the team's other tanks follow\n"
             "--teammates. Action per tank: [move_x, move_y, shoot], move_y > 0 is up.\n"
-            "Record format and policy hook: docs/tank.md ("Playing, keys and the record format").",
+            "Record format and policy hook: docs/tank.md, section 'Playing, keys and the record format'.",
         ]
     )
 
