@@ -290,21 +290,30 @@ def _header(sheet, path: str, required: tuple[str, ...]) -> dict[str, int]:
     return header
 
 
+def _keyed_rows(sheet, path: str, header: dict[str, int], key_column: str, known, what: str):
+    """Yield ``(row number, key, row values)`` for the non-blank rows of a sheet keyed by its
+    first column; an unknown or repeated key is an error naming the cell."""
+    seen: set[str] = set()
+    c = header[key_column]
+    for r, row in enumerate(sheet.iter_rows(min_row=2, values_only=True), start=2):
+        key = row[c - 1] if len(row) >= c else None
+        if key is None or not str(key).strip():
+            continue
+        key = str(key).strip().lower()
+        if key not in known:
+            raise ScenarioError(
+                f"{_where(path, sheet.title, r, c)}: unknown {what} {key!r} (known: {', '.join(known)})"
+            )
+        if key in seen:
+            raise ScenarioError(f"{_where(path, sheet.title, r, c)}: {what} {key!r} listed twice")
+        seen.add(key)
+        yield r, key, row
+
+
 def _read_units(sheet, path: str, bases) -> dict[str, UnitType]:
     header = _header(sheet, path, ("unit",) + tuple(UNIT_COLUMNS))
     found: dict[str, UnitType] = {}
-    for r, row in enumerate(sheet.iter_rows(min_row=2, values_only=True), start=2):
-        unit = row[header["unit"] - 1] if len(row) >= header["unit"] else None
-        if unit is None or not str(unit).strip():
-            continue
-        unit = str(unit).strip().lower()
-        if unit not in _UNIT_ROWS:
-            raise ScenarioError(
-                f"{_where(path, 'units', r, header['unit'])}: unknown unit type {unit!r} "
-                f"(known: {', '.join(_UNIT_ROWS)})"
-            )
-        if unit in found:
-            raise ScenarioError(f"{_where(path, 'units', r, header['unit'])}: unit type {unit!r} listed twice")
+    for r, unit, row in _keyed_rows(sheet, path, header, "unit", _UNIT_ROWS, "unit type"):
         values = {}
         for column, (kind, minimum, _) in UNIT_COLUMNS.items():
             c = header[column]
@@ -327,17 +336,7 @@ def _read_rules(sheet, path: str, n_candidates: int) -> Rules:
     header = _header(sheet, path, ("rule", "value"))
     values: dict[str, Any] = {}
     rows: dict[str, int] = {}
-    for r, row in enumerate(sheet.iter_rows(min_row=2, values_only=True), start=2):
-        key = row[header["rule"] - 1] if len(row) >= header["rule"] else None
-        if key is None or not str(key).strip():
-            continue
-        key = str(key).strip().lower()
-        if key not in RULES:
-            raise ScenarioError(
-                f"{_where(path, 'rules', r, header['rule'])}: unknown rule {key!r} (known: {', '.join(RULES)})"
-            )
-        if key in values:
-            raise ScenarioError(f"{_where(path, 'rules', r, header['rule'])}: rule {key!r} listed twice")
+    for r, key, row in _keyed_rows(sheet, path, header, "rule", tuple(RULES), "rule"):
         c = header["value"]
         rule = RULES[key]
         value = row[c - 1] if len(row) >= c else None
