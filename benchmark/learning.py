@@ -8,7 +8,8 @@ and update schedule unchanged). Each run is the script itself, as a user runs it
 defaults. The table reports, per algorithm and task: the final mean team return (the mean of
 the last 1000 training episodes of each seed, then the mean over seeds with a 95% t-interval),
 wall time and SPS per run. A uniformly random policy over 1000 episodes is the floor.
-The table is printed and written to ``benchmark/results/learning_{fraction}.md``.
+The table is printed and written to ``benchmark/results/learning_{fraction}.md`` (not tracked:
+the figures that count are copied into docs/results.md with their command).
 """
 
 from __future__ import annotations
