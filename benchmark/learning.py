@@ -27,6 +27,8 @@ import numpy as np
 from scipy import stats
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+from cleanrl_marl.envs import make_env
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmark" / "results"
 SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3"]
@@ -58,9 +60,6 @@ def run_one(script: str, task: str, seed: int, steps: int, num_envs: int, extra:
 
 
 def random_policy_return(task: str, episodes: int = LAST_EPISODES, seed: int = 0) -> float:
-    sys.path.insert(0, str(ROOT))
-    from cleanrl_marl.envs import make_env
-
     envs = make_env(task, num_envs=50, seed=seed)
     rng = np.random.default_rng(seed)
     returns: list[float] = []

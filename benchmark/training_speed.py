@@ -46,7 +46,6 @@ def build_learner(script, obs_sizes, action_sizes, batch_size):
 
 def time_updates(threads_options=(1, 2), repeats=5, updates=40):
     obs_sizes, action_sizes, batch = [18, 18, 18], [5, 5, 5], 1024
-    rng = np.random.default_rng(0)
     results = {}
     learners = {}
     for name in SCRIPTS:
@@ -66,7 +65,6 @@ def time_updates(threads_options=(1, 2), repeats=5, updates=40):
                     script.update(batch_tensors, nets, optimizers, slices_o, slices_a, args, k)
                 elapsed = (time.perf_counter() - start) / updates
                 results.setdefault((name, threads), []).append(elapsed)
-    del rng
     print("\n## One update of all 3 agents, batch 1024 (median of %d x %d updates)\n" % (repeats, updates))
     print("| script | " + " | ".join(f"{t} thread(s) ms" for t in threads_options) + " | ratio 2/1 |")
     print("|---|" + "---|" * (len(threads_options) + 1))

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import importlib
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
@@ -76,12 +76,9 @@ class EpisodeStats:
     rewards summed over the episode, before any team-reward mixing.
     """
 
-    team_return: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    agent_returns: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
-    length: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-
-    def __len__(self) -> int:
-        return len(self.team_return)
+    team_return: np.ndarray
+    agent_returns: np.ndarray
+    length: np.ndarray
 
 
 class MultiAgentVecEnv:
@@ -149,7 +146,7 @@ class MultiAgentVecEnv:
     def _training_rewards(self, rewards: np.ndarray) -> np.ndarray:
         if self.reward_mode == "sum":
             return np.repeat(rewards.sum(axis=1, keepdims=True), self.n_agents, axis=1).astype(np.float32)
-        return rewards.astype(np.float32)
+        return np.asarray(rewards, dtype=np.float32)
 
     def _team_return(self, agent_returns: np.ndarray) -> np.ndarray:
         if self.reward_mode == "shared":
@@ -247,10 +244,8 @@ class PettingZooVecEnv(MultiAgentVecEnv):
             [space.high for space in spaces],
             reward_mode,
         )
-        self._seed: int | None = None
 
     def _reset_all(self, seed: int | None) -> list[np.ndarray]:
-        self._seed = seed
         per_env = [
             env.reset(seed=None if seed is None else seed + k)[0] for k, env in enumerate(self._envs)
         ]
@@ -267,7 +262,7 @@ class PettingZooVecEnv(MultiAgentVecEnv):
         rewards = np.zeros((n, m), dtype=np.float32)
         terminations = np.zeros((n, m), dtype=bool)
         truncations = np.zeros((n, m), dtype=bool)
-        final_obs_dicts, next_obs_dicts = [], []
+        final_obs_dicts, first_obs_of_reset = [], {}
         for k, env in enumerate(self._envs):
             live = env.agents
             step_actions = {agent: actions[j][k] for j, agent in enumerate(self.agents) if agent in live}
@@ -278,12 +273,15 @@ class PettingZooVecEnv(MultiAgentVecEnv):
                 truncations[k, j] = trunc.get(agent, False)
             final_obs_dicts.append(self._complete(obs))
             if not env.agents or np.all(terminations[k] | truncations[k]):
-                obs, _ = env.reset()
-                obs = self._complete(obs)
-            else:
-                obs = final_obs_dicts[-1]
-            next_obs_dicts.append(obs)
-        return self._stack(next_obs_dicts), rewards, terminations, truncations, self._stack(final_obs_dicts)
+                first_obs_of_reset[k] = self._complete(env.reset()[0])
+        final_observations = self._stack(final_obs_dicts)
+        if not first_obs_of_reset:  # nothing ended: the next observations are the final ones
+            return final_observations, rewards, terminations, truncations, final_observations
+        observations = [obs.copy() for obs in final_observations]
+        for k, obs in first_obs_of_reset.items():
+            for j, agent in enumerate(self.agents):
+                observations[j][k] = np.asarray(obs[agent], dtype=np.float32).reshape(-1)
+        return observations, rewards, terminations, truncations, final_observations
 
     def _complete(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Zero observations for agents missing from an observation dict."""
@@ -362,15 +360,8 @@ def make_env(
             envs = PettingZooVecEnv(
                 env_id, [lambda: module.parallel_env(**kwargs) for _ in range(num_envs)], reward_mode
             )
-    elif env_id in TANK_TASKS:
-        module = _import_task(TANK_TASKS[env_id], env_id)
-        if max_cycles is not None:
-            env_kwargs["max_cycles"] = max_cycles
-        envs = PettingZooVecEnv(
-            env_id, [lambda: module.parallel_env(**env_kwargs) for _ in range(num_envs)], reward_mode
-        )
-    elif "." in env_id:
-        module = _import_task(env_id, env_id)
+    elif env_id in TANK_TASKS or "." in env_id:
+        module = _import_task(TANK_TASKS.get(env_id, env_id), env_id)
         if not hasattr(module, "parallel_env"):
             raise ValueError(f"env module {env_id!r} has no parallel_env()")
         if max_cycles is not None:

@@ -155,7 +155,7 @@ def test_dead_agent_gets_zero_observation_zero_reward_and_stays_terminated():
     envs.reset(seed=0)
     act = [np.zeros((1, 1), np.float32)] * 2
     history = [envs.step(act) for _ in range(4)]
-    (obs2, rew2, term2, _, _), (obs3, rew3, term3, _, _) = history[1], history[2]
+    (_, rew2, term2, _, _), (obs3, rew3, term3, _, _) = history[1], history[2]
     assert term2[0].tolist() == [False, True] and rew2[0].tolist() == [1.0, 1.0]
     assert term3[0].tolist() == [False, True] and rew3[0].tolist() == [1.0, 0.0]
     np.testing.assert_array_equal(obs3[1], np.zeros((1, 2)))

@@ -80,7 +80,7 @@ def test_mastd3_candidates_vary_only_agent_i_action_and_stay_in_bounds():
     target = torch.rand(6, 8) * 1.8 - 0.9
     candidates = mastd3.candidate_actions(target, action_slices, 50, noise=0.2, noise_clip=0.5)
     assert candidates.shape == (2, 6, 50, 8)
-    for i, own in enumerate(action_slices):
+    for i in range(len(action_slices)):
         for j, other in enumerate(action_slices):
             block = candidates[i, :, :, other]
             if i == j:
@@ -97,8 +97,11 @@ def test_smoothed_target_actions_noise_is_clipped_and_actions_bounded():
     smoothed = matd3.smoothed_target_actions(actions, policy_noise=0.2, noise_clip=0.5)
     assert smoothed.max() <= 1.0 and smoothed.min() >= 0.95 - 0.5 - 1e-6
     assert smoothed.std() > 0.05  # the noise is there
-    # the same smoothing is used by M2ATD3
-    assert m2atd3.smoothed_target_actions is not None
+    # M2ATD3 smooths exactly as MATD3 does
+    torch.manual_seed(1)
+    expected = matd3.smoothed_target_actions(actions, policy_noise=0.2, noise_clip=0.5)
+    torch.manual_seed(1)
+    torch.testing.assert_close(m2atd3.smoothed_target_actions(actions, policy_noise=0.2, noise_clip=0.5), expected)
 
 
 def test_all_agents_critics_agree_with_separate_linear_layers():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 
 import numpy as np
@@ -51,8 +50,6 @@ def test_max_cycles(mod):
 
 @task
 def test_render(mod):
-    if importlib.util.find_spec("tank.rendering") is None:
-        pytest.skip("tank/rendering.py does not exist yet")
     render_test(lambda render_mode=None: mod.env(render_mode=render_mode))
 
 
