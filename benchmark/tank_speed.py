@@ -6,31 +6,64 @@ in the same process, interleaved over several rounds, and reported as a ratio to
 (these machines are noisy, so only the ratios mean much).
 
     python benchmark/tank_speed.py [--seconds 0.5] [--rounds 8] [--profile scoring|battle]
+
+``--reference DIR`` also times another version of the package in the same rounds (DIR is
+its ``tank/tank`` folder, e.g. from ``git archive <commit> tank/tank | tar -x -C /tmp/old``)
+and prints each tank env's rate as a ratio to that version's (the shipped workbooks are read
+from the installed package for both).
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import importlib
 import pstats
+import shutil
 import statistics
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 
-def make_envs():
+REFERENCE = "mpe2 simple_spread_v4 (N=3)"
+OLD = "old: "  # name prefix of the reference version's envs
+
+
+def tank_envs(package) -> dict:
+    """The timed tank envs of ``package`` (the installed ``tank`` or an older copy)."""
+    scoring, battle = package.scoring_v0, package.battle_v0
+    return {
+        "tank scoring (3 tanks)": lambda: scoring.parallel_env(),
+        "tank battle (3 v 3 easy bot)": lambda: battle.parallel_env(bot_difficulty="easy"),
+        "tank battle (3 v 3 hard bot)": lambda: battle.parallel_env(bot_difficulty="hard"),
+        "tank battle (3 v 3 both teams agents)": lambda: battle.parallel_env(controlled_teams=("red", "blue")),
+    }
+
+
+def import_reference(folder: Path):
+    """Import the tank package in ``folder`` under the name ``tank_reference`` (its imports are relative)."""
+    if not (folder / "__init__.py").is_file():
+        raise SystemExit(f"--reference {folder}: not a package folder (no __init__.py); give its tank/tank folder")
+    parent = Path(tempfile.mkdtemp(prefix="tank_reference_"))
+    shutil.copytree(folder, parent / "tank_reference")
+    sys.path.insert(0, str(parent))
+    return importlib.import_module("tank_reference")
+
+
+def make_envs(reference: Path | None = None) -> dict:
     from mpe2 import simple_spread_v4
 
-    from tank import battle_v0, scoring_v0
+    import tank
 
-    return {
-        "mpe2 simple_spread_v4 (N=3)": lambda: simple_spread_v4.parallel_env(N=3, continuous_actions=True),
-        "tank scoring (3 tanks)": lambda: scoring_v0.parallel_env(),
-        "tank battle (3 v 3 easy bot)": lambda: battle_v0.parallel_env(bot_difficulty="easy"),
-        "tank battle (3 v 3 hard bot)": lambda: battle_v0.parallel_env(bot_difficulty="hard"),
-        "tank battle (3 v 3 both teams agents)": lambda: battle_v0.parallel_env(controlled_teams=("red", "blue")),
-    }
+    envs = {REFERENCE: lambda: simple_spread_v4.parallel_env(N=3, continuous_actions=True)}
+    envs.update(tank_envs(tank))
+    if reference is not None:
+        envs.update({OLD + name: make for name, make in tank_envs(import_reference(reference)).items()})
+    return envs
 
 
 def steps_per_second(env, seconds: float, seed: int = 0) -> float:
@@ -53,24 +86,34 @@ def steps_per_second(env, seconds: float, seed: int = 0) -> float:
             return steps / (time.perf_counter() - start)
 
 
+def median_ratio(values: list[float], references: list[float]) -> float:
+    """Median over rounds of ``values[k] / references[k]``."""
+    return statistics.median(v / r for v, r in zip(values, references))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=0.5, help="seconds per env per round")
     parser.add_argument("--rounds", type=int, default=8, help="interleaved rounds (medians are reported)")
     parser.add_argument("--profile", choices=["scoring", "battle"], help="also print a cProfile of this task")
+    parser.add_argument("--reference", type=Path, metavar="DIR",
+                        help="an older tank/tank folder to time beside the installed package")
     args = parser.parse_args()
 
-    factories = make_envs()
+    factories = make_envs(args.reference)
     envs = {name: make() for name, make in factories.items()}
-    reference = "mpe2 simple_spread_v4 (N=3)"
     rates: dict[str, list[float]] = {name: [] for name in envs}
     for _ in range(args.rounds):  # short interleaved rounds: load changes hit every env alike
         for name, env in envs.items():
             rates[name].append(steps_per_second(env, args.seconds))
-    print(f"{'environment':40s} {'steps/s':>10s} {'x mpe2':>8s}   (median over {args.rounds} rounds; ratio per round)")
+    old_column = f" {'x old':>8s}" if args.reference else ""
+    print(f"{'environment':45s} {'steps/s':>10s} {'x mpe2':>8s}{old_column}   (median over {args.rounds} rounds; "
+          "ratios per round)")
     for name, values in rates.items():
-        ratio = statistics.median(v / r for v, r in zip(values, rates[reference]))
-        print(f"{name:40s} {statistics.median(values):10.0f} {ratio:8.2f}")
+        line = f"{name:45s} {statistics.median(values):10.0f} {median_ratio(values, rates[REFERENCE]):8.2f}"
+        if OLD + name in rates:
+            line += f" {median_ratio(values, rates[OLD + name]):8.2f}"
+        print(line)
 
     if args.profile:
         name = "tank scoring (3 tanks)" if args.profile == "scoring" else "tank battle (3 v 3 easy bot)"

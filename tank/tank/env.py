@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import warnings
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -29,10 +31,17 @@ class MoveMaskedBox(spaces.Box):
     component pointing into a blocked direction. PettingZoo's test helpers pass that mask."""
 
     def sample(self, mask: Any = None, probability: Any = None) -> np.ndarray:
+        """A uniform random action; with ``mask`` (4 values, 1 = free), no move into a blocked direction."""
         action = super().sample(probability=probability)
         if mask is None:
             return action
-        return apply_move_mask(action, np.asarray(mask))
+        mask = np.asarray(mask)
+        if mask.shape != (4,) or not np.isin(mask, (0, 1)).all():
+            raise ValueError(
+                f"sample(mask=...): mask must be 4 values of 0 or 1 (up, right, down, left; 1 = free), "
+                f"got {mask.tolist()!r} of shape {mask.shape}"
+            )
+        return apply_move_mask(action, mask)
 
 
 class TankEnv(ParallelEnv):
@@ -43,8 +52,8 @@ class TankEnv(ParallelEnv):
         controlled_teams: team names whose tanks are agents; the other team's tanks are
             driven by the built-in :class:`ScriptedBot`.
         bot_difficulty: ``"easy"`` or ``"hard"``, for the bot-driven tanks.
-        apply_action_mask: zero the move component that points into a wall, base or the
-            map edge before the game sees the action (the paper's action mask).
+        apply_action_mask: True to zero the move component that points into a wall, base or
+            the map edge before the game sees the action (the paper's action mask).
         max_cycles: episode length in steps; overrides the rules sheet's ``max_steps``.
         render_mode: ``None``, ``"human"`` or ``"rgb_array"``.
         task_name: the ``metadata["name"]``.
@@ -72,8 +81,15 @@ class TankEnv(ParallelEnv):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if bot_difficulty not in DIFFICULTIES:
             raise ValueError(f"bot_difficulty must be one of {DIFFICULTIES}, got {bot_difficulty!r}")
-        if not isinstance(scenario, Scenario):
+        if not isinstance(apply_action_mask, (bool, np.bool_)):
+            raise TypeError(f"apply_action_mask must be True or False, got {apply_action_mask!r}")
+        if isinstance(scenario, (str, os.PathLike)):
             scenario = load_scenario(scenario)
+        elif not isinstance(scenario, Scenario):
+            raise TypeError(
+                f"scenario must be the path of a scenario workbook or a tank.Scenario, "
+                f"got {type(scenario).__name__} {scenario!r}"
+            )
         if max_cycles is not None:
             if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1:
                 raise ValueError(f"max_cycles must be a positive whole number, got {max_cycles!r}")
@@ -102,7 +118,12 @@ class TankEnv(ParallelEnv):
         self._agent_sets: dict[tuple[str, ...], frozenset[str]] = {}
         self._bot: ScriptedBot | None = None
         self._renderer = None
+        self._warned_departed = False  # warned this episode about actions for agents that left
         self.agents: list[str] = []
+
+    def __getstate__(self) -> dict[str, Any]:
+        # a copy gets its own window or canvas when it first renders (pygame surfaces do not pickle)
+        return {**self.__dict__, "_renderer": None}
 
     def _team_ids(self, teams: Any) -> tuple[int, ...]:
         if isinstance(teams, str):
@@ -139,6 +160,7 @@ class TankEnv(ParallelEnv):
         game.reset(self._np_random)
         self._bot = ScriptedBot(self.bot_difficulty, seed=int(self._np_random.integers(2**32)))
         self.agents = list(self.possible_agents)
+        self._warned_departed = False
         rows, _ = self._rows_of(self.agents)
         observations = dict(zip(self.agents, self._observations.observe(game, rows)))
         infos = {agent: {"action_mask": mask} for agent, mask in zip(self.agents, game.move_masks(rows))}
@@ -169,9 +191,31 @@ class TankEnv(ParallelEnv):
         infos = {agent: {"action_mask": mask} for agent, mask in zip(agents, game.move_masks(rows))}
         if over or truncated or game.tank_destroyed:
             self.agents = [agent for agent in agents if not (terminations[agent] or truncations[agent])]
+            if not self.agents:
+                outcome = self.outcome()
+                for info in infos.values():
+                    info["outcome"] = dict(outcome)
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def outcome(self) -> dict[str, str | None]:
+        """How the episode ended: ``{"winner": "red" | "blue" | "draw" | None, "reason": str}``,
+        also in ``infos[agent]["outcome"]`` at the last step. ``reason``: ``"tanks_destroyed"``,
+        ``"base_destroyed"``, ``"time_up"``, or ``"agents_destroyed"`` (every agent's tank is gone
+        while the game is undecided); None while the episode runs. ``winner`` is None where no
+        two teams play (scoring)."""
+        game = self.game
+        if not hasattr(self, "_np_random"):
+            raise RuntimeError("outcome() called before reset(): there is no episode yet")
+        if game.end_reason is not None:
+            reason = game.end_reason
+        elif not self.agents:
+            reason = "agents_destroyed"
+        else:
+            return {"winner": None, "reason": None}
+        winner = None if game.winner is None else ("draw" if game.winner == -1 else TEAM_NAMES[game.winner])
+        return {"winner": winner, "reason": reason}
 
     def _rows_of(self, agents: list[str]) -> tuple[list[int], bool]:
         """Tank indices of ``agents``, and whether they are tanks 0, 1, ... in order (cached:
@@ -215,22 +259,30 @@ class TankEnv(ParallelEnv):
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
         if actions.keys() != self._agent_set(agents):
-            self._raise_agent_mismatch(actions)
+            self._check_agent_names(actions)
         try:
-            stacked = np.array([actions[agent] for agent in agents], dtype=np.float32)
+            stacked = np.array([actions[agent] for agent in agents])
         except (ValueError, TypeError):
-            stacked = None  # ragged or not numeric: find the culprit below
-        if stacked is None or stacked.shape != (len(agents), *ACTION_SHAPE) or not _within_unit_box(stacked):
+            stacked = None  # ragged: find the culprit below
+        if (
+            stacked is None
+            or stacked.dtype.kind not in _REAL_KINDS
+            or stacked.shape != (len(agents), *ACTION_SHAPE)
+            or not _within_unit_box(stacked)
+        ):
             for agent in agents:
-                self._check_action(agent, actions[agent])
-        return stacked
+                self.check_action(agent, actions[agent])
+        return stacked.astype(np.float32, copy=False)
 
     @staticmethod
-    def _check_action(agent: str, action: Any) -> None:
+    def check_action(agent: str, action: Any) -> None:
+        """Raise ``ValueError`` naming ``agent`` unless ``action`` is a real (3,) array in [-1, 1]."""
         try:
-            action = np.asarray(action, dtype=np.float32)
+            action = np.asarray(action)
         except (ValueError, TypeError):
             raise ValueError(f"action of agent {agent!r} is not a numeric array: {action!r}") from None
+        if action.dtype.kind not in _REAL_KINDS:
+            raise ValueError(f"action of agent {agent!r} must be real numbers, got {action!r} (dtype {action.dtype})")
         if action.shape != ACTION_SHAPE:
             raise ValueError(f"action of agent {agent!r} must have shape {ACTION_SHAPE}, got {action.shape}")
         if not np.isfinite(action).all():
@@ -238,17 +290,28 @@ class TankEnv(ParallelEnv):
         if np.abs(action).max() > 1.0:
             raise ValueError(f"action of agent {agent!r} is outside the action space [-1, 1]: {action}")
 
-    def _raise_agent_mismatch(self, actions: dict[str, Any]) -> None:
+    def _check_agent_names(self, actions: dict[str, Any]) -> None:
+        """Raise for a name that is no agent of this env or a live agent without an action; warn
+        (once per episode) about actions for agents that left, which the step ignores."""
         for agent in actions:
             if agent not in self._index:
                 raise ValueError(f"action for unknown agent {agent!r}; this env's agents are {self.possible_agents}")
-            if agent not in self.agents:
-                raise ValueError(f"action for agent {agent!r}, which is no longer active (destroyed or episode over)")
         missing = [agent for agent in self.agents if agent not in actions]
-        raise ValueError(f"missing actions for agents {missing}; every agent in env.agents must act")
+        if missing:
+            raise ValueError(f"missing actions for agents {missing}; every agent in env.agents must act")
+        if not self._warned_departed:
+            self._warned_departed = True
+            departed = [agent for agent in actions if agent not in self.agents]
+            warnings.warn(
+                f"ignoring actions for agents {departed}, which have left this episode (tanks destroyed); "
+                "only agents in env.agents act (warned once per episode)",
+                stacklevel=4,
+            )
 
     def state(self) -> np.ndarray:
         """The whole map and every unit (see :meth:`ObservationBuilder.state`)."""
+        if not hasattr(self, "_np_random"):  # set by the first reset()
+            raise RuntimeError("state() called before reset(): there is no game yet")
         return self._observations.state(self.game)
 
     # ------------------------------------------------------------------ rendering
@@ -273,6 +336,9 @@ class TankEnv(ParallelEnv):
             self._renderer = None
 
 
+_REAL_KINDS = "fiu"  # numpy dtype kinds of real numbers: float, signed and unsigned integer
+
+
 def _within_unit_box(values: np.ndarray) -> bool:
     """True when every value is finite and in [-1, 1]."""
     flat = values.ravel().tolist()  # python builtins beat numpy reductions on a few values
@@ -285,12 +351,13 @@ def shipped_scenario(file_name: str) -> Path:
     return Path(str(resources.files("tank") / "scenarios" / file_name))
 
 
-def make_task(task_name: str, scenario_file: str, **defaults: Any):
+def make_task(task_name: str, scenario_file: str, module: str, **defaults: Any):
     """The PettingZoo factories of a task module: ``(parallel_env, raw_env, env)``.
 
     ``parallel_env(**kwargs)`` builds a :class:`TankEnv` on the shipped ``scenario_file``
     (or ``scenario=`` a path) with ``defaults`` for unset options; ``raw_env`` is its AEC
-    form and ``env`` the AEC form with PettingZoo's order-enforcing wrapper.
+    form and ``env`` the AEC form with PettingZoo's order-enforcing wrapper. ``module`` is
+    the task module's ``__name__``, where pickle finds ``raw_env``.
     """
 
     def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> TankEnv:
@@ -305,10 +372,19 @@ def make_task(task_name: str, scenario_file: str, **defaults: Any):
         def __init__(self, **kwargs: Any):
             super().__init__(parallel_env(**kwargs))
 
+        def step(self, action: Any) -> None:
+            # refuse a bad action now: the parallel env sees the actions only after the last
+            # agent's turn, and a stored bad action would fail every later step
+            agent = self.agent_selection
+            if not (self.terminations[agent] or self.truncations[agent]):
+                self.env.check_action(agent, action)
+            super().step(action)
+
     def env(**kwargs: Any) -> OrderEnforcingWrapper:
         return OrderEnforcingWrapper(raw_env(**kwargs))
 
     parallel_env.__doc__ = f"The {task_name} task as a PettingZoo ParallelEnv; options: see TankEnv."
     env.__doc__ = f"The {task_name} task as a PettingZoo AEC env; options: see TankEnv."
     raw_env.__name__ = raw_env.__qualname__ = "raw_env"
+    raw_env.__module__ = module
     return parallel_env, raw_env, env

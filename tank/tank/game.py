@@ -15,13 +15,17 @@ Everything is tile based. One call of :meth:`Game.step` is one environment step:
 
 The game keeps, besides the unit objects, padded binary occupancy layers as each team
 sees them (``views``), which the observations slice (see :mod:`tank.observation`).
+
+Copies (``copy.deepcopy``, pickle) must step exactly like the original, so no attribute
+is a numpy view of another: a copy would turn the view into an array of its own and the
+two would drift apart. Flat or partial views are made where they are used, never stored.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .scenario import BRICK, EMPTY, STONE, TEAM_NAMES, Scenario
+from .scenario import BRICK, EMPTY, STONE, TEAM_NAMES, Scenario, points_problem
 
 UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
 ROW_STEP = (-1, 0, 1, 0)  # per facing
@@ -114,6 +118,9 @@ class Game:
     team_names = TEAM_NAMES
 
     def __init__(self, scenario: Scenario, pad: int = 12):
+        problem = points_problem(scenario.rules.active_points, len(scenario.point_candidates))
+        if problem:  # load_scenario refuses such a workbook; this catches a Scenario built in code
+            raise ValueError(f"scenario {scenario.name!r}: {problem}")
         self.scenario = scenario
         self.rules = scenario.rules
         self.height, self.width = scenario.height, scenario.width
@@ -121,16 +128,19 @@ class Game:
         self.pad = pad
         self.teams_present = tuple(team for team in (0, 1) if scenario.spawns[team])
         self.n_tanks = sum(len(s) for s in scenario.spawns)
-        speeds = {scenario.tank_type(team).bullet_speed for team in self.teams_present}
+        # a bullet leaves the map within max(height, width) tiles, so faster ones fly no further:
+        # capping the sub-steps keeps a huge bullet_speed from making one step take seconds
+        self._longest_flight = max(self.height, self.width)
+        speeds = {min(scenario.tank_type(team).bullet_speed, self._longest_flight) for team in self.teams_present}
         self._bullet_speed = speeds.pop() if len(speeds) == 1 else 0  # sub-steps per step when all tanks agree
         self._base_tiles = {where for where in scenario.bases if where is not None}
         self._padded_width = self.width + 2 * pad
-        self._layer_size = size = (self.height + 2 * pad) * self._padded_width
+        size = (self.height + 2 * pad) * self._padded_width  # cells per layer
         # flat offsets of team t's (unit or bullet) layer in (red view, blue view) of views.reshape(-1)
         self._unit_offsets = [((UNIT_LAYER + t) * size, (N_LAYERS + UNIT_LAYER + 1 - t) * size) for t in (0, 1)]
         self._bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
-        self._start: tuple | None = None  # see _start_map
         self._tank_teams = [team for team in (0, 1) for _ in scenario.spawns[team]]  # team of tanks[i]
+        self._start = self._start_map()
         self.rng = np.random.default_rng()
 
     # ------------------------------------------------------------------ reset
@@ -141,21 +151,16 @@ class Game:
         self.step_count = 0
         self.scores = [0.0, 0.0]
         self.winner: int | None = None  # team id, -1 for a draw, None while undecided
+        self.end_reason: str | None = None  # "tanks_destroyed", "base_destroyed", "time_up"; None while it runs
         self.over = False
-        if self._start is None:
-            self._start = self._start_map()
         terrain, blocked, tank_at, views, mask_table = self._start  # copied: the game changes them
-        self.terrain = terrain.copy()
         # Hot per-tile lookups use nested python lists: reading one element of a list is several
-        # times faster than of a numpy array. ``terrain`` (numpy) is kept in step with
-        # ``terrain_rows`` ([row][col]) and ``terrain_columns`` ([col][row]), read-only outside.
+        # times faster than of a numpy array. ``terrain_rows`` ([row][col]) is the map's one
+        # record of walls; ``terrain`` is a numpy copy of it, built on request.
         self.terrain_rows = terrain.tolist()
-        self.terrain_columns = terrain.T.tolist()
         self.blocked = [row[:] for row in blocked]
         self.tank_at = [row[:] for row in tank_at]
         self.views = views.copy()
-        self.layers = self.views[0]
-        self._flat_views = self.views.reshape(-1)  # _mark writes single cells: one int index is ~2x faster than four
         self._mask_table = mask_table.copy()
 
         self.tanks: list[Tank] = []
@@ -189,26 +194,35 @@ class Game:
         tank_at = [[-1] * self.width for _ in range(self.height)]  # tank index or -1, [row][col]
         # blocked: off-map, brick, stone or a live base, [row + 1][col + 1] (padded by one tile)
         edge = [1] * (self.width + 2)
-        self.blocked = [edge] + [[1] + [int(v != EMPTY) for v in row] + [1] for row in terrain.tolist()] + [list(edge)]
-        self.views = np.zeros((2, N_LAYERS, self.height + 2 * p, self.width + 2 * p), dtype=np.float32)
-        self.views[:, STONE_LAYER] = 1.0  # off the map counts as stone
-        self.views[:, STONE_LAYER, p:-p, p:-p] = terrain == STONE
-        self.views[:, BRICK_LAYER, p:-p, p:-p] = terrain == BRICK
-        self._flat_views = self.views.reshape(-1)
+        blocked = [edge] + [[1] + [int(v != EMPTY) for v in row] + [1] for row in terrain.tolist()] + [list(edge)]
+        views = np.zeros((2, N_LAYERS, self.height + 2 * p, self.width + 2 * p), dtype=np.float32)
+        views[:, STONE_LAYER] = 1.0  # off the map counts as stone
+        views[:, STONE_LAYER, p:-p, p:-p] = terrain == STONE
+        views[:, BRICK_LAYER, p:-p, p:-p] = terrain == BRICK
         index = 0
         for team in (0, 1):
             for r, c in sc.spawns[team]:
                 tank_at[r][c] = index
                 index += 1
-                self._mark(UNIT_LAYER, team, r, c, 1.0)
+                _mark(views, UNIT_LAYER, team, r + p, c + p, 1.0)
         for team, where in enumerate(sc.bases):
             if where is not None:
-                self.blocked[where[0] + 1][where[1] + 1] = 1
-                self._mark(UNIT_LAYER, team, where[0], where[1], 1.0)
+                blocked[where[0] + 1][where[1] + 1] = 1
+                _mark(views, UNIT_LAYER, team, where[0] + p, where[1] + p, 1.0)
         # move masks of every tile (row * width + col), kept in step with ``blocked`` by _set_blocked
-        b = np.array(self.blocked, dtype=np.int8)
+        b = np.array(blocked, dtype=np.int8)
         free = 1 - np.stack((b[:-2, 1:-1], b[1:-1, 2:], b[2:, 1:-1], b[1:-1, :-2]), axis=-1)  # up, right, down, left
-        return terrain, self.blocked, tank_at, self.views, free.reshape(-1, 4)
+        return terrain, blocked, tank_at, views, free.reshape(-1, 4)
+
+    @property
+    def terrain(self) -> np.ndarray:
+        """int8 (height, width): EMPTY, BRICK or STONE per tile, a fresh array (bricks fall during play)."""
+        return np.array(self.terrain_rows, dtype=np.int8)
+
+    @property
+    def layers(self) -> np.ndarray:
+        """``views[0]``: the padded layers with absolute channels (red, blue), as ``state()`` reads them."""
+        return self.views[0]
 
     # ------------------------------------------------------------------ queries
     def move_mask(self, index: int) -> np.ndarray:
@@ -316,7 +330,7 @@ class Game:
 
     def _move(self, live: list[Tank], actions: list) -> None:
         claims: dict[tuple[int, int], Tank | None] = {}  # tile -> the one tank that wants it, None if contested
-        flat, width, p = self._flat_views, self._padded_width, self.pad
+        flat, width, p = self.views.reshape(-1), self._padded_width, self.pad  # one int index per cell write
         for tank in live:
             move_x, move_y, _ = actions[tank.index]
             direction = action_direction(move_x, move_y)
@@ -366,8 +380,8 @@ class Game:
         candidates = self.scenario.point_candidates
         others = [q for q in candidates if q != here and q not in self.points]
         free = [q for q in others if self.tank_at[q[0]][q[1]] < 0]
-        pool = free or others
-        self.points[self.points.index(here)] = pool[int(self.rng.integers(len(pool)))] if pool else here
+        pool = free or others  # never empty: there are more candidates than points (points_problem)
+        self.points[self.points.index(here)] = pool[int(self.rng.integers(len(pool)))]
 
     def _fly_bullets(self, fired: list[Bullet]) -> None:
         # Walls and units hit during one sub-step are removed only after it, so that bullets
@@ -383,7 +397,7 @@ class Game:
         bullets = [b for b in self.bullets if b.alive] + fired
         height, width = self.height, self.width
         collide = self.rules.bullets_collide and len(self.teams_present) == 2 and len({b.team for b in bullets}) == 2
-        sub_steps = self._bullet_speed or max((b.speed for b in bullets), default=0)
+        sub_steps = self._bullet_speed or min(max((b.speed for b in bullets), default=0), self._longest_flight)
         for sub in range(sub_steps):
             for b in bullets:
                 b.prev_row, b.prev_col = b.row, b.col
@@ -407,18 +421,18 @@ class Game:
         p = self.pad
         for r, c in self._wrecks:
             if self.terrain_rows[r][c] == BRICK:
-                self.terrain_rows[r][c] = self.terrain_columns[c][r] = self.terrain[r, c] = EMPTY
+                self.terrain_rows[r][c] = EMPTY
                 self._set_blocked(r, c, 0)
                 self.views[:, BRICK_LAYER, r + p, c + p] = 0.0
             elif self.tank_at[r][c] >= 0:
                 tank = self.tanks[self.tank_at[r][c]]
                 self.tank_at[r][c] = -1
-                self._mark(UNIT_LAYER, tank.team, r, c, 0.0)
+                _mark(self.views, UNIT_LAYER, tank.team, r + p, c + p, 0.0)
             else:
                 for base in self.bases:
                     if base.row == r and base.col == c:
                         self._set_blocked(r, c, 0)  # the ruin is passable
-                        self._mark(UNIT_LAYER, base.team, r, c, 0.0)
+                        _mark(self.views, UNIT_LAYER, base.team, r + p, c + p, 0.0)
         self._wrecks = []
 
     @staticmethod
@@ -487,16 +501,10 @@ class Game:
             if enemy:
                 self._rewards[b.owner] += self.rules.reward_base_destroyed
 
-    def _mark(self, layer: int, team: int, r: int, c: int, value: float) -> None:
-        """Set tile (r, c) of ``team``'s unit or bullet ``layer`` in both teams' views."""
-        cell, size = (r + self.pad) * self._padded_width + c + self.pad, self._layer_size
-        self._flat_views[(layer + team) * size + cell] = value  # views[0, layer + team, r + p, c + p]
-        self._flat_views[(N_LAYERS + layer + 1 - team) * size + cell] = value  # views[1, layer + 1 - team, ...]
-
     def _update_bullet_layers(self) -> None:
         # bullets move every step, so their layers are redrawn (inline: this runs every step)
-        # cells are flat indices of (red view, blue view), see _mark
-        flat, p, width, offsets = self._flat_views, self.pad, self._padded_width, self._bullet_offsets
+        # cells are flat indices of (red view, blue view) in views.reshape(-1)
+        flat, p, width, offsets = self.views.reshape(-1), self.pad, self._padded_width, self._bullet_offsets
         for red_cell, blue_cell in self._bullet_cells:
             flat[red_cell] = flat[blue_cell] = 0.0
         cells = []
@@ -507,19 +515,25 @@ class Game:
             cells.append((red + cell, blue + cell))
         self._bullet_cells = cells
 
-    def _team_lost(self, team: int) -> bool:
+    def _loss_reason(self, team: int) -> str | None:
+        """Why ``team`` has lost ("base_destroyed" or "tanks_destroyed"), None if it has not."""
         rules = self.rules
+        if rules.win_destroy_base and self._base_lost[team]:
+            return "base_destroyed"
         if rules.win_destroy_tanks and not self._live_per_team[team]:
-            return True
-        return rules.win_destroy_base and self._base_lost[team]
+            return "tanks_destroyed"
+        return None
 
     def _check_outcome(self) -> None:
         rules, rewards = self.rules, self._rewards
         if len(self.teams_present) == 2:
-            lost = [self._team_lost(0), self._team_lost(1)]
+            reasons = [self._loss_reason(0), self._loss_reason(1)]
+            lost = [reason is not None for reason in reasons]
             if lost[0] or lost[1]:
                 self.over = True
                 self.winner = -1 if lost[0] and lost[1] else (1 if lost[0] else 0)
+                # both lost at once: a base destroyed is the one named
+                self.end_reason = "base_destroyed" if "base_destroyed" in reasons else "tanks_destroyed"
             elif self.step_count >= self.max_steps:
                 self.winner = -1  # time is up: a draw
             if self.winner is not None:
@@ -529,8 +543,18 @@ class Game:
                             rewards[tank.index] += rules.reward_draw
                         else:
                             rewards[tank.index] += rules.reward_win if tank.team == self.winner else rules.reward_loss
-        if not self.live_tanks:
+        if not self.live_tanks and not self.over:
             self.over = True
+            self.end_reason = "tanks_destroyed"
+        elif self.step_count >= self.max_steps and not self.over:
+            self.end_reason = "time_up"
+
+
+def _mark(views: np.ndarray, layer: int, team: int, row: int, col: int, value: float) -> None:
+    """Set padded cell (row, col) of ``team``'s unit or bullet ``layer`` in both teams' views
+    (friendly channels first in each team's own view)."""
+    views[0, layer + team, row, col] = value
+    views[1, layer + 1 - team, row, col] = value
 
 
 def masked_move(move_x: float, move_y: float, free) -> tuple[float, float]:

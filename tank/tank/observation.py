@@ -114,11 +114,9 @@ class ObservationBuilder:
         self._point_row = self.n_tanks + 2
         self._zero_row = self._point_row + self.n_points
         self._table = np.zeros((self._zero_row + 1, SLOT_WIDTH), dtype=np.float32)
-        self._tank_features = self._table[: self.n_tanks].reshape(-1)  # a flat view of the tank rows
         self._slot_rows = np.stack([self._slot_rows_of(i) for i in range(self.n_tanks)])
         self._inv_row = 1.0 / max(scenario.height - 1, 1)
         self._inv_col = 1.0 / max(scenario.width - 1, 1)
-        self._inv = np.array([self._inv_row, self._inv_col], dtype=np.float32)
         # per observer list: (table rows of its slots, whether any slot is always empty)
         self._rows_cache: dict[tuple[int, ...], tuple[np.ndarray, bool]] = {}
         # layout numbers as plain attributes: observe() runs every step
@@ -163,7 +161,7 @@ class ObservationBuilder:
             else:
                 values += _ZERO_SLOT
                 alive = False
-        self._tank_features[:] = values
+        table[: self.n_tanks].reshape(-1)[:] = values  # a view made here: a stored one would not survive a copy
         if game.bases:
             base_hp = [base.hp for base in game.bases]  # bases never move: their rows change with HP only
             if base_hp != self._base_hp:

@@ -2,7 +2,8 @@
 
 A workbook has three sheets (any further sheet, such as ``legend``, is ignored):
 
-* ``map``: one cell per tile, starting at A1; the map is the sheet's used range.
+* ``map``: one cell per tile, starting at A1; the map reaches the last row and column that
+  hold a value (formatting alone does not make it bigger).
   Tile codes are listed in :data:`TILE_CODES` (case-insensitive; a blank cell is empty).
 * ``units``: a header row ``unit | hp | move_interval | fire_cooldown | bullet_speed |
   bullet_damage`` and one row per unit type (``tank``, ``base``; optional per-team
@@ -180,6 +181,48 @@ def _where(path: str, sheet: str, row: int | None = None, col: int | None = None
     return place if row is None else f"{place} cell {_cell_name(row, col)}"
 
 
+READ_SHEETS = ("map", "units", "rules")
+
+
+def _refuse_formulas_without_values(path: Path, workbook) -> None:
+    """Raise for a formula cell with no saved result: ``data_only`` reading sees it as blank.
+
+    Programs that write workbooks without computing them (openpyxl itself, pandas) save
+    formulas without results; a spreadsheet program saves both.
+    """
+    import openpyxl
+
+    formulas = openpyxl.load_workbook(path, read_only=True, data_only=False)
+    try:
+        for title in READ_SHEETS:
+            values = workbook[title]
+            for row in formulas[title].iter_rows():
+                for cell in row:
+                    if getattr(cell, "data_type", None) == "f" and values.cell(cell.row, cell.column).value is None:
+                        raise ScenarioError(
+                            f"{_where(str(path), title, cell.row, cell.column)}: formula {cell.value!r} has no "
+                            "saved value (the workbook was written by a program that does not compute formulas); "
+                            "open and save it in a spreadsheet program, or write the value itself"
+                        )
+    finally:
+        formulas.close()
+
+
+def _is_blank(value: Any) -> bool:
+    return value is None or isinstance(value, str) and not value.strip()
+
+
+def _used_range(sheet) -> tuple[int, int]:
+    """(rows, columns) up to the last cell that holds a value; openpyxl's ``max_row`` and
+    ``max_column`` also count cells that are only formatted."""
+    height = width = 0
+    for r, row in enumerate(sheet.iter_rows(values_only=True), start=1):
+        filled = [c for c, value in enumerate(row, start=1) if not _is_blank(value)]
+        if filled:
+            height, width = r, max(width, filled[-1])
+    return height, width
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario workbook.
 
@@ -197,9 +240,10 @@ def load_scenario(path: str | Path) -> Scenario:
     except Exception as error:  # openpyxl raises many types for a non-workbook file
         raise ScenarioError(f"{path}: not a readable .xlsx workbook ({error})") from error
     name = str(path)
-    for sheet in ("map", "units", "rules"):
+    for sheet in READ_SHEETS:
         if sheet not in workbook.sheetnames:
             raise ScenarioError(f"{name}: missing sheet '{sheet}' (found {workbook.sheetnames})")
+    _refuse_formulas_without_values(path, workbook)
     terrain, spawns, bases, points = _read_map(workbook["map"], name)
     units = _read_units(workbook["units"], name, bases)
     rules = _read_rules(workbook["rules"], name, len(points))
@@ -207,7 +251,7 @@ def load_scenario(path: str | Path) -> Scenario:
 
 
 def _read_map(sheet, path: str):
-    height, width = sheet.max_row, sheet.max_column
+    height, width = _used_range(sheet)
     if height < MIN_MAP_SIZE or width < MIN_MAP_SIZE:
         raise ScenarioError(
             f"{_where(path, 'map')}: map is {height}x{width} tiles, the minimum is {MIN_MAP_SIZE}x{MIN_MAP_SIZE}"
@@ -277,10 +321,17 @@ def _number(value: Any, kind: type, where: str, what: str, minimum: float | None
 
 def _header(sheet, path: str, required: tuple[str, ...]) -> dict[str, int]:
     """Column index (1-based) of each header name in row 1; raise if one is missing."""
-    header = {}
+    header: dict[str, int] = {}
     for c, cell in enumerate(next(sheet.iter_rows(min_row=1, max_row=1, values_only=True), ()), start=1):
-        if cell is not None and str(cell).strip():
-            header[str(cell).strip().lower()] = c
+        if _is_blank(cell):
+            continue
+        name = str(cell).strip().lower()
+        if name in header:
+            raise ScenarioError(
+                f"{_where(path, sheet.title, 1, c)}: second column '{name}' (the first is "
+                f"{_cell_name(1, header[name])}); a header names each column once"
+            )
+        header[name] = c
     for column in required:
         if column not in header:
             raise ScenarioError(
@@ -297,7 +348,7 @@ def _keyed_rows(sheet, path: str, header: dict[str, int], key_column: str, known
     c = header[key_column]
     for r, row in enumerate(sheet.iter_rows(min_row=2, values_only=True), start=2):
         key = row[c - 1] if len(row) >= c else None
-        if key is None or not str(key).strip():
+        if _is_blank(key):
             continue
         key = str(key).strip().lower()
         if key not in known:
@@ -343,16 +394,28 @@ def _read_rules(sheet, path: str, n_candidates: int) -> Rules:
         values[key] = _number(value, rule.type, _where(path, "rules", r, c), key, rule.minimum)
         rows[key] = r
     rules = Rules(**values)
-    if rules.active_points > n_candidates:
+    problem = points_problem(rules.active_points, n_candidates)
+    if problem:
         if "active_points" in rows:
             where = _where(path, "rules", rows["active_points"], header["value"])
         else:
             where = _where(path, "rules")
-        raise ScenarioError(
-            f"{where}: active_points is {rules.active_points} but the map has only {n_candidates} "
-            "point candidates (code 'P')"
-        )
+        raise ScenarioError(f"{where}: {problem}")
     return rules
+
+
+def points_problem(active_points: int, n_candidates: int) -> str | None:
+    """Why ``active_points`` cannot work with ``n_candidates`` point cells, or None.
+
+    A collected point moves to another candidate; with a point on every candidate there is
+    none, the point would stay and a tank on it would collect it at every step.
+    """
+    if active_points and active_points >= n_candidates:
+        return (
+            f"active_points is {active_points} but the map has {n_candidates} point candidates (code 'P'); "
+            "it must be fewer, so that a collected point can move to a free candidate"
+        )
+    return None
 
 
 def write_scenario(

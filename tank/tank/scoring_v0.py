@@ -8,4 +8,4 @@ see :class:`tank.env.TankEnv`.
 
 from .env import make_task
 
-parallel_env, raw_env, env = make_task("tank_scoring_v0", "scoring.xlsx", controlled_teams=("red",))
+parallel_env, raw_env, env = make_task("tank_scoring_v0", "scoring.xlsx", __name__, controlled_teams=("red",))

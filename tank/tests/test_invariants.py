@@ -55,8 +55,11 @@ class InvariantChecker:
                 self._check_path(start, b)
         assert sum(i >= 0 for row in g.tank_at for i in row) == len(live)
         self._check_move_masks(live)
-        # the python copies of the terrain that the rules and bots read stay equal to it
-        assert g.terrain_rows == terrain.tolist() and g.terrain_columns == terrain.T.tolist()
+        # the observation layers of walls follow the terrain, in both teams' views
+        p = g.pad
+        for view in g.views:
+            assert np.array_equal(view[0, p:-p, p:-p] == 1, terrain == STONE)
+            assert np.array_equal(view[1, p:-p, p:-p] == 1, terrain == BRICK)
         self._snapshot()
 
     def _check_move_masks(self, live):

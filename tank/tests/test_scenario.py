@@ -148,7 +148,14 @@ def _set_rule(key, value):
         (_set("units", "B1", "health"), r"sheet 'units' row 1: missing column 'hp'"),
         (_set_rule("max_steps", "many"), r"sheet 'rules' cell B2: max_steps must be a number"),
         (_set_rule("friendly_fire", 2), r"sheet 'rules' cell B\d+: friendly_fire must be 0 or 1"),
-        (_set_rule("active_points", 2), r"sheet 'rules' cell B\d+: active_points is 2 but the map has only 0"),
+        (_set_rule("active_points", 2), r"sheet 'rules' cell B\d+: active_points is 2 but the map has 0 point"),
+        # a point on every candidate could never move away: a tank on it would score every step
+        (lambda wb: (_set_all("map", C3="P", D3="p")(wb), _set_rule("active_points", 2)(wb)),
+         r"sheet 'rules' cell B\d+: active_points is 2 but the map has 2 point candidates.*must be fewer"),
+        (_set("units", "G1", "hp"), r"sheet 'units' cell G1: second column 'hp' \(the first is B1\)"),
+        (_set("rules", "D1", "Value"), r"sheet 'rules' cell D1: second column 'value' \(the first is B1\)"),
+        (_set("map", "C4", "=A1"), r"sheet 'map' cell C4: formula '=A1' has no saved value"),
+        (_set("units", "E2", "=1+1"), r"sheet 'units' cell E2: formula '=1\+1' has no saved value"),
         (_set("rules", "A5", "gravity"), r"sheet 'rules' cell A5: unknown rule 'gravity'"),
     ],
 )
@@ -157,6 +164,21 @@ def test_malformed_workbook_names_sheet_and_cell(tmp_path, edit, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(path)
     assert cli(["validate", str(path)]) == 1
+
+
+def test_formatted_empty_cells_do_not_grow_the_map(tmp_path):
+    from openpyxl.styles import PatternFill
+
+    def format_far_cells(workbook):
+        workbook["map"]["AD60"].fill = PatternFill("solid", fgColor="FFFF00")
+        workbook["map"]["J9"] = "   "  # only spaces: blank
+        workbook["map"]["K3"].number_format = "0.00"
+
+    workbook_path = _broken(tmp_path, format_far_cells)
+    assert openpyxl.load_workbook(workbook_path)["map"].max_row == 60  # what openpyxl calls the used range
+    scenario = load_scenario(workbook_path)
+    assert (scenario.height, scenario.width) == (8, 8)
+    assert scenario.spawns == (((1, 1),), ((6, 6),))
 
 
 def test_map_too_small(tmp_path):
