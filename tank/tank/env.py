@@ -305,7 +305,7 @@ class TankEnv(ParallelEnv):
             warnings.warn(
                 f"ignoring actions for agents {departed}, which have left this episode (tanks destroyed); "
                 "only agents in env.agents act (warned once per episode)",
-                stacklevel=4,
+                stacklevel=5,  # the caller of step()
             )
 
     def state(self) -> np.ndarray:

@@ -206,6 +206,35 @@ def test_point_respawns_on_a_free_candidate(make_game):
         assert sorted(game.points) == [(2, 3), (3, 2)]  # not the collected tile, not an active point
 
 
+def test_a_point_on_every_candidate_is_refused(make_scenario):
+    """Otherwise a collected point could not move and a tank on it would score at every step."""
+    from tank.game import Game
+
+    scenario = make_scenario("RP..P\n.....\n..P..\n.....\n.....", rules={"active_points": 2})
+    with pytest.raises(ValueError, match="active_points is 3 but the map has 3 point candidates"):
+        Game(scenario.replace_rules(active_points=3))  # a Scenario changed in code, past the workbook check
+
+
+def test_a_huge_bullet_speed_flies_like_one_that_crosses_the_map(make_game):
+    """A bullet leaves a 7 x 7 map within 7 tiles, so speed 10**7 must play exactly like 7
+    (and one step must not run ten million sub-steps)."""
+    text = "..B....\n.W.S...\n.......\n...W..b\n.......\n.S...W.\nr...R.."
+    rng = np.random.default_rng(0)
+    fast = make_game(text, tank={"bullet_speed": 10**7, "fire_cooldown": 1})
+    crossing = make_game(text, tank={"bullet_speed": 7, "fire_cooldown": 1})
+    start_terrain = [row[:] for row in fast.terrain_rows]
+    hits = 0
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+        assert fast.step(actions) == crossing.step(actions)
+        assert [(t.row, t.col, t.hp) for t in fast.tanks] == [(t.row, t.col, t.hp) for t in crossing.tanks]
+        assert fast.terrain_rows == crossing.terrain_rows and np.array_equal(fast.views, crossing.views)
+        hits += sum(t.hp < 3 for t in fast.tanks) + (fast.terrain_rows != start_terrain)
+        if fast.over:
+            break
+    assert hits  # bullets did hit something
+
+
 def test_move_mask_and_masked_action(make_game):
     game = make_game("SR...\n.W...\n.....\n.....\n....B")
     mask = game.move_mask(0)
