@@ -1,0 +1,600 @@
+"""Per-run CSV summaries of event files, and the paper's figures, final-value tables and verdicts drawn from them.
+
+    python -m cleanrl_marl.plots fig6 --summaries benchmark/summaries/fig6
+    python -m cleanrl_marl.plots fig7 --summaries benchmark/summaries/fig7 --claims "alpha=0.5>alpha=0.2"
+    python -m cleanrl_marl.plots fig12 --summaries benchmark/summaries/fig12 --test bootstrap
+    python -m cleanrl_marl.plots fig5 --summaries benchmark/summaries/fig5
+    python -m cleanrl_marl.plots summarize runs/<run> ... --experiment NAME   # event folders made by hand
+
+A summary (written by cleanrl_marl.runner right after a run succeeds) is a small CSV: ``# name:
+value`` header lines (the run's env, algorithm, seed, grid point, script arguments, ...) and rows
+``key,step,value,count``: each logged key averaged over bins of env steps. Figures show the mean
+over runs with a shaded 95% t-interval; each claim "A > B" is judged on the runs' final values by
+Welch's t-test or a bootstrap of the difference of means. docs/experiments.md has more.
+
+matplotlib and scipy are imported only where a figure or a test needs them (``pip install -e .[plots]``),
+so that the runner can write summaries without them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import sys
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_BIN_STEPS = 5_000  # 300 points for the paper's 1.5M steps; 25 logged points of 8 MPE episodes each
+SUMMARY_KEYS = ("charts/episodic_return", "charts/episodic_length", "charts/SPS", "losses/qf1_values",
+                "eval/", "qbias/")  # a trailing "/" takes every key under it
+CONFIDENCE = 0.95
+DISPLAY_NAMES = {"maddpg": "MADDPG", "matd3": "MATD3", "m2atd3": "M2ATD3", "mastd3": "MASTD3"}
+FINAL_KEYS = {"train": "charts/episodic_return", "eval": "eval/episodic_return"}
+FINAL_EPISODES = {"train": 1000, "eval": 50}
+
+
+# ---------------------------------------------------------------- summaries: event files -> CSV -> RunSummary
+
+
+@dataclass
+class Curve:
+    """One key of one run: bin steps (the last logged step of each bin), bin means, episodes (or points) per bin."""
+
+    steps: np.ndarray
+    values: np.ndarray
+    counts: np.ndarray
+
+
+@dataclass
+class RunSummary:
+    """One run as its summary holds it: the header's metadata and one curve per key."""
+
+    metadata: dict[str, str]
+    curves: dict[str, Curve]
+
+    def field(self, name: str) -> str:
+        """A metadata entry (``env``, ``algorithm``, ``seed``, ...) or a grid argument (``alpha``); "default" if unset."""
+        if name in self.metadata and name != "grid":
+            return self.metadata[name]
+        grid = dict(item.split("=", 1) for item in self.metadata.get("grid", "").split())
+        return grid.get(name, "default")
+
+    def curve(self, key: str) -> Curve:
+        """The curve of ``key``; a clear error naming the run if it was not logged."""
+        if key not in self.curves:
+            raise ValueError(f"run {self.metadata.get('name') or self.metadata} has no key {key!r} "
+                           f"(it has {sorted(self.curves)})")
+        return self.curves[key]
+
+
+def episodes_per_point(key: str, metadata: Mapping[str, str]) -> int:
+    """How many episodes one logged value of ``key`` averages (1 for keys that are not episode returns).
+
+    A training point is the mean of the episodes that ended at one step, one per env copy at
+    most: exactly ``num_envs`` on the MPE tasks, whose copies all end together."""
+    if key.startswith("charts/episodic_"):
+        return int(metadata.get("num_envs", 1))
+    if key.startswith("eval/episodic_"):
+        return int(metadata.get("eval_episodes", 1))
+    return 1
+
+
+def _selected(key: str, keys: Sequence[str]) -> bool:
+    return any(key.startswith(k) if k.endswith("/") else key == k for k in keys)
+
+
+def _hyperparameters(accumulator) -> dict[str, str]:
+    # the scripts log their arguments as CleanRL's markdown table "|param|value|"
+    if "hyperparameters/text_summary" not in accumulator.Tags().get("tensors", []):
+        return {}
+    text = accumulator.Tensors("hyperparameters/text_summary")[0].tensor_proto.string_val[0].decode()
+    rows = (line.strip("|").split("|", 1) for line in text.splitlines()[2:])
+    return {row[0]: row[1] for row in rows if len(row) == 2}
+
+
+def summarize_events(event_dir: str | Path, metadata: Mapping[str, str] | None = None,
+                     bin_steps: int = DEFAULT_BIN_STEPS, keys: Sequence[str] = SUMMARY_KEYS) -> str:
+    """The CSV summary of one run's event folder: ``metadata`` plus the run's own arguments, and binned curves."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    if bin_steps < 1:
+        raise ValueError(f"bin_steps must be positive, got {bin_steps}")
+    accumulator = EventAccumulator(str(event_dir), size_guidance={"scalars": 0, "tensors": 0})
+    accumulator.Reload()
+    hyperparameters = _hyperparameters(accumulator)
+    header = {"env": hyperparameters.get("env", ""), "algorithm": hyperparameters.get("exp_name", ""),
+              "seed": hyperparameters.get("seed", ""), **(metadata or {})}
+    for name in ("num_envs", "eval_episodes", "total_timesteps"):
+        header.setdefault(name, hyperparameters.get(name, ""))
+    header.setdefault("bin_steps", str(bin_steps))
+    out = io.StringIO()
+    for name, value in header.items():
+        out.write(f"# {name}: {value}\n")
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["key", "step", "value", "count"])
+    for key in sorted(k for k in accumulator.Tags()["scalars"] if _selected(k, keys)):
+        events = accumulator.Scalars(key)
+        steps = np.array([e.step for e in events], dtype=np.int64)
+        values = np.array([e.value for e in events], dtype=np.float64)
+        bins = steps // bin_steps
+        per_point = episodes_per_point(key, header)
+        for b in np.unique(bins):
+            in_bin = bins == b
+            writer.writerow([key, int(steps[in_bin].max()), f"{values[in_bin].mean():.6g}", int(in_bin.sum()) * per_point])
+    return out.getvalue()
+
+
+def parse_summary(text: str, name: str = "") -> RunSummary:
+    """A summary from its CSV text (``name``, usually the file's stem, goes into the metadata)."""
+    lines = text.splitlines()
+    header = [line for line in lines if line.startswith("# ")]
+    metadata = {"name": name, **dict(line[2:].partition(": ")[::2] for line in header)}
+    rows: dict[str, list[tuple[int, float, int]]] = defaultdict(list)
+    for row in csv.DictReader(lines[len(header):]):
+        rows[row["key"]].append((int(row["step"]), float(row["value"]), int(row["count"])))
+    curves = {key: Curve(*(np.array(column) for column in zip(*sorted(points)))) for key, points in rows.items()}
+    return RunSummary(metadata, curves)
+
+
+def read_summary(path: str | Path) -> RunSummary:
+    """Read one summary CSV."""
+    return parse_summary(Path(path).read_text(), Path(path).stem)
+
+
+def load_summaries(folder: str | Path, only: Mapping[str, Sequence[str]] | None = None) -> list[RunSummary]:
+    """Every summary in ``folder``, keeping those whose fields match ``only`` (e.g. ``{"env": ["simple_spread"]}``)."""
+    paths = sorted(Path(folder).glob("*.csv"))
+    if not paths:
+        raise FileNotFoundError(f"no summaries (*.csv) in {folder}")
+    summaries = [read_summary(p) for p in paths]
+    for name, allowed in (only or {}).items():
+        summaries = [s for s in summaries if s.field(name) in allowed]
+    if not summaries:
+        raise ValueError(f"no summary in {folder} matches {dict(only or {})}")
+    return summaries
+
+
+# ---------------------------------------------------------------- statistics
+
+
+def mean_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """The mean and the half-width of its t-interval (nan with fewer than 2 values)."""
+    from scipy import stats
+
+    values = np.asarray(values, dtype=np.float64)
+    if len(values) < 2:
+        return float(values.mean()), float("nan")
+    half_width = stats.t.ppf(0.5 + confidence / 2, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values))
+    return float(values.mean()), float(half_width)
+
+
+def final_value(summary: RunSummary, key: str, episodes: int) -> float:
+    """The mean of ``key`` over the run's last ``episodes`` episodes (bins weighted by their episodes)."""
+    curve = summary.curve(key)
+    weights = np.zeros(len(curve.counts))
+    remaining = episodes
+    for i in range(len(curve.counts) - 1, -1, -1):  # from the end; the oldest bin may count in part
+        weights[i] = min(curve.counts[i], remaining)
+        remaining -= weights[i]
+        if remaining <= 0:
+            break
+    return float(np.average(curve.values, weights=weights))
+
+
+@dataclass
+class Comparison:
+    """The test of "A > B" on two groups of final values: means, the difference's CI, a two-sided p-value."""
+
+    test: str
+    mean_a: float
+    mean_b: float
+    low: float  # CI of mean_a - mean_b
+    high: float
+    p_value: float
+    confidence: float = CONFIDENCE
+
+    @property
+    def verdict(self) -> str:
+        """"held" or "not held" when the difference is significant, else "not separable at this budget"."""
+        if not self.p_value < 1 - self.confidence:  # also when p is nan (fewer than 2 runs)
+            return "not separable at this budget"
+        return "held" if self.mean_a > self.mean_b else "not held"
+
+
+def welch_test(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE) -> Comparison:
+    """Welch's t-test of the difference of means, with its Welch-Satterthwaite confidence interval."""
+    from scipy import stats
+
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    difference = a.mean() - b.mean()
+    if min(len(a), len(b)) < 2:
+        return Comparison("Welch's t", a.mean(), b.mean(), math.nan, math.nan, math.nan, confidence)
+    var_a, var_b = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    if var_a + var_b == 0:  # identical values within each group: the difference is exact
+        p_value = 1.0 if difference == 0 else 0.0
+        return Comparison("Welch's t", a.mean(), b.mean(), difference, difference, p_value, confidence)
+    dof = (var_a + var_b) ** 2 / (var_a**2 / (len(a) - 1) + var_b**2 / (len(b) - 1))
+    half_width = stats.t.ppf(0.5 + confidence / 2, dof) * math.sqrt(var_a + var_b)
+    p_value = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    return Comparison("Welch's t", a.mean(), b.mean(), difference - half_width, difference + half_width, p_value,
+                      confidence)
+
+
+def bootstrap_test(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE,
+                   resamples: int = 10_000, seed: int = 0) -> Comparison:
+    """A percentile bootstrap CI of the difference of means (each group resampled on its own).
+
+    The p-value is twice the smaller share of resampled differences on either side of 0."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if min(len(a), len(b)) < 2:
+        return Comparison("bootstrap", a.mean(), b.mean(), math.nan, math.nan, math.nan, confidence)
+    rng = np.random.default_rng(seed)
+    differences = (rng.choice(a, (resamples, len(a))).mean(1) - rng.choice(b, (resamples, len(b))).mean(1))
+    low, high = np.quantile(differences, [0.5 - confidence / 2, 0.5 + confidence / 2])
+    p_value = min(1.0, 2 * min(np.mean(differences <= 0), np.mean(differences >= 0)))
+    return Comparison("bootstrap", a.mean(), b.mean(), float(low), float(high), float(p_value), confidence)
+
+
+TESTS = {"welch": welch_test, "bootstrap": bootstrap_test}
+
+
+@dataclass
+class Band:
+    """A mean curve over runs with its pointwise confidence band."""
+
+    steps: np.ndarray
+    mean: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    runs: int
+
+
+def mean_band(curves: Sequence[Curve], confidence: float = CONFIDENCE) -> Band:
+    """The mean over runs at each step with a t-interval; runs logged at other steps are interpolated.
+
+    The steps are those of the sparsest run, within the range every run covers."""
+    from scipy import stats
+
+    if not curves:
+        raise ValueError("no curves to average")
+    start, end = max(c.steps[0] for c in curves), min(c.steps[-1] for c in curves)
+    sparsest = min(curves, key=lambda c: len(c.steps))
+    steps = sparsest.steps[(sparsest.steps >= start) & (sparsest.steps <= end)]
+    values = np.stack([np.interp(steps, c.steps, c.values) for c in curves])
+    mean = values.mean(0)
+    if len(curves) < 2:
+        return Band(steps, mean, mean.copy(), mean.copy(), 1)
+    half_width = stats.t.ppf(0.5 + confidence / 2, len(curves) - 1) * values.std(0, ddof=1) / math.sqrt(len(curves))
+    return Band(steps, mean, mean - half_width, mean + half_width, len(curves))
+
+
+# ---------------------------------------------------------------- figures
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """What one figure shows: the keys, how runs are split into panels and lines, the final value and claims."""
+
+    title: str
+    keys: tuple[str, ...]
+    ylabel: str
+    panel_by: tuple[str, ...]
+    line_by: tuple[str, ...]
+    final: str | None = "train"  # a FINAL_KEYS entry, or None for no table
+    final_episodes: int | None = None  # default: FINAL_EPISODES[final]
+    claims: tuple[str, ...] = ()
+
+    @property
+    def final_key(self) -> str:
+        """The key whose last episodes give a run's final value."""
+        return FINAL_KEYS[self.final]
+
+    @property
+    def episodes(self) -> int:
+        """How many of the last episodes a final value averages."""
+        return self.final_episodes or FINAL_EPISODES[self.final]
+
+
+FIGURES = {
+    "fig5": FigureSpec("Q-value estimate and true value (Fig. 5)", ("qbias/estimate", "qbias/true_value"),
+                       "Q value", ("env", "algorithm"), (), final=None),
+    "fig6": FigureSpec("Team return on the MPE tasks (Fig. 6)", ("charts/episodic_return",), "episodic team return",
+                       ("env",), ("algorithm",), claims=("m2atd3>matd3", "mastd3>matd3", "matd3>maddpg")),
+    "fig7": FigureSpec("M2ATD3's alpha (Fig. 7)", ("charts/episodic_return",), "episodic team return",
+                       ("env",), ("alpha",), claims=("alpha=0.5>alpha=0.2", "alpha=0.5>alpha=0.8")),
+    "fig12": FigureSpec("Evaluation return on the tank tasks (Fig. 12)", ("eval/episodic_return",),
+                        "evaluation team return", ("env",), ("algorithm",), final="eval",
+                        claims=("m2atd3>matd3", "mastd3>matd3", "matd3>maddpg")),
+}
+
+
+def field_label(name: str, value: str) -> str:
+    """How a field's value reads in a title or a legend (``MATD3``, ``alpha=0.5``, ``simple_spread``)."""
+    if name == "algorithm":
+        return DISPLAY_NAMES.get(value, value)
+    if name in ("env", "experiment"):
+        return value
+    return f"{name}={value}"
+
+
+def group(summaries: Sequence[RunSummary], fields: Sequence[str],
+          all_runs: Sequence[RunSummary] | None = None) -> dict[str, list[RunSummary]]:
+    """Runs grouped by the labels of ``fields``.
+
+    A field with one value across ``all_runs`` (default: ``summaries``) is left out of the labels."""
+    reference = summaries if all_runs is None else all_runs
+    varying = [f for f in fields if len({s.field(f) for s in reference}) > 1] or list(fields)
+    groups: dict[str, list[RunSummary]] = defaultdict(list)
+    for summary in summaries:
+        groups[" / ".join(field_label(f, summary.field(f)) for f in varying)].append(summary)
+    return dict(sorted(groups.items(), key=lambda item: _natural_order(item[0])))
+
+
+def _natural_order(label: str) -> tuple:
+    # the paper's order of the algorithms, numbers by value, everything else alphabetically
+    order = {name: i for i, name in enumerate(DISPLAY_NAMES.values())}
+    parts = label.replace("=", " ").replace("/", " ").split()
+    return tuple((order.get(p, len(order)), _as_number(p), p) for p in parts)
+
+
+def _as_number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.inf
+
+
+def line_groups(summaries: Sequence[RunSummary], spec: FigureSpec,
+                all_runs: Sequence[RunSummary]) -> dict[str, tuple[str, list[RunSummary]]]:
+    """One panel's lines: label -> (key, runs); the key joins the label when the figure has several keys.
+
+    Labels are made over ``all_runs``, so that a line is called the same in every panel."""
+    lines = {}
+    by_label = group(summaries, spec.line_by, all_runs) if spec.line_by else {"": list(summaries)}
+    for key in spec.keys:
+        for label, runs in by_label.items():
+            # "qbias/true_value/agent_0" -> "true value/agent 0": the key without its section
+            key_name = key.split("/", 1)[-1].replace("_", " ") if len(spec.keys) > 1 else ""
+            lines[" ".join(part for part in (label, key_name) if part)] = (key, runs)
+    return lines
+
+
+def _format_steps(x: float, _position=None) -> str:
+    for scale, suffix in ((1e6, "M"), (1e3, "k")):
+        if abs(x) >= scale:
+            return f"{x / scale:g}{suffix}"
+    return f"{x:g}"
+
+
+def draw_figure(bands: Mapping[str, Mapping[str, Band]], out_stem: str | Path, title: str, ylabel: str,
+                xlabel: str = "env steps", floors: Mapping[str, float] | None = None) -> list[Path]:
+    """Draw one panel per entry of ``bands`` (panel -> line label -> band) and save it as PNG and SVG.
+
+    ``floors`` draws a dashed reference line (e.g. a random policy's return) in the named panels."""
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only; no display needed
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
+
+    labels = list(dict.fromkeys(label for lines in bands.values() for label in lines))
+    colors = {label: plt.get_cmap("tab10")(i % 10) for i, label in enumerate(labels)}  # one color per line everywhere
+    columns = min(len(bands), 3)
+    rows = math.ceil(len(bands) / columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(5.2 * columns, 3.9 * rows), squeeze=False)
+    for ax, (panel, lines) in zip(axes.flat, bands.items()):
+        for label, band in lines.items():
+            ax.plot(band.steps, band.mean, color=colors[label], label=f"{label} (n={band.runs})", linewidth=1.6)
+            ax.fill_between(band.steps, band.low, band.high, color=colors[label], alpha=0.2, linewidth=0)
+        if floors and panel in floors:
+            ax.axhline(floors[panel], color="grey", linestyle="--", linewidth=1, label="random policy")
+        ax.set_title(panel)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.xaxis.set_major_formatter(FuncFormatter(_format_steps))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="small")
+    for ax in axes.flat[len(bands):]:
+        ax.set_visible(False)
+    figure.suptitle(f"{title}: mean and {CONFIDENCE:.0%} CI over runs")
+    figure.tight_layout()
+    out_stem = Path(out_stem)
+    out_stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = [out_stem.parent / f"{out_stem.name}{suffix}" for suffix in (".png", ".svg")]  # names may hold dots
+    for path in paths:
+        figure.savefig(path, dpi=150)
+    plt.close(figure)
+    return paths
+
+
+# ---------------------------------------------------------------- tables and verdicts
+
+
+@dataclass
+class Verdict:
+    """One claim on one panel and the test that judges it."""
+
+    claim: str
+    panel: str
+    comparison: Comparison
+
+    def __str__(self) -> str:
+        c = self.comparison
+        detail = (f"{c.test}, p = {c.p_value:.3g}; means {c.mean_a:.2f} vs {c.mean_b:.2f}, difference "
+                  f"{c.mean_a - c.mean_b:+.2f} [{c.confidence:.0%} CI {c.low:+.2f}, {c.high:+.2f}]")
+        return f"{self.claim} on {self.panel}: {c.verdict} ({detail})"
+
+
+def parse_claim(claim: str) -> tuple[str, str]:
+    """``"m2atd3>matd3"`` -> ``("m2atd3", "matd3")``: the line that should be higher, and the other."""
+    better, sep, worse = claim.partition(">")
+    if not sep or not better.strip() or not worse.strip() or ">" in worse:
+        raise ValueError(f"bad claim {claim!r}: expected A>B with A and B line labels (e.g. m2atd3>matd3)")
+    return better.strip(), worse.strip()
+
+
+@dataclass
+class FigureResult:
+    """Everything one figure shows: bands per panel and line, final values per panel and line, verdicts."""
+
+    bands: dict[str, dict[str, Band]]
+    finals: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+    verdicts: list[Verdict] = field(default_factory=list)
+    not_judged: list[str] = field(default_factory=list)  # claims about lines that have no runs
+
+
+def evaluate_figure(summaries: Sequence[RunSummary], spec: FigureSpec, test: str = "welch",
+                    strict_claims: bool = False) -> FigureResult:
+    """Group the runs as ``spec`` says, average their curves, and judge its claims on their final values.
+
+    A claim about a line without runs is listed as not judged, or an error with ``strict_claims``
+    (for claims a user typed, where it is most likely a typo)."""
+    if test not in TESTS:
+        raise ValueError(f"unknown test {test!r}: choose from {list(TESTS)}")
+    result = FigureResult({})
+    for panel, panel_runs in group(summaries, spec.panel_by).items():
+        lines = line_groups(panel_runs, spec, summaries)
+        result.bands[panel] = {label: mean_band([r.curve(key) for r in runs]) for label, (key, runs) in lines.items()}
+        if spec.final is not None:
+            result.finals[panel] = {label: [final_value(r, spec.final_key, spec.episodes) for r in runs]
+                                    for label, (_, runs) in lines.items()}
+    all_labels = {label.lower() for finals in result.finals.values() for label in finals}
+    for claim in spec.claims:
+        better, worse = parse_claim(claim)
+        missing = [label for label in (better, worse) if label.lower() not in all_labels]
+        if missing:
+            problem = f"claim {claim!r}: no line labelled {missing} (lines: {sorted(all_labels)})"
+            if strict_claims:
+                raise ValueError(problem)
+            result.not_judged.append(problem)
+            continue
+        for panel, finals in result.finals.items():
+            by_label = {label.lower(): values for label, values in finals.items()}
+            if better.lower() in by_label and worse.lower() in by_label:
+                comparison = TESTS[test](by_label[better.lower()], by_label[worse.lower()])
+                result.verdicts.append(Verdict(_claim_text(better, worse), panel, comparison))
+    return result
+
+
+def _claim_text(better: str, worse: str) -> str:
+    name, _, value = worse.partition("=")
+    if value and better.startswith(name + "="):  # "alpha=0.5>alpha=0.2" reads "alpha 0.5 > 0.2"
+        return f"{name} {better.partition('=')[2]} > {value}"
+    return f"{DISPLAY_NAMES.get(better.lower(), better)} > {DISPLAY_NAMES.get(worse.lower(), worse)}"
+
+
+def markdown_report(result: FigureResult, spec: FigureSpec) -> str:
+    """The final-value table (mean and CI over runs, each run's value) and the verdicts, as markdown."""
+    if spec.final is None:
+        return ""
+    lines = [f"Final value: mean of `{spec.final_key}` over the last {spec.episodes} episodes of each run; "
+             f"mean over runs +- {CONFIDENCE:.0%} t-interval.", "",
+             "| panel | line | runs | final value | per run |", "|---|---|---|---|---|"]
+    for panel, finals in result.finals.items():
+        for label, values in finals.items():
+            mean, half = mean_ci(values)
+            per_run = ", ".join(f"{v:.2f}" for v in values)
+            lines.append(f"| {panel} | {label} | {len(values)} | {mean:.2f} +- {half:.2f} | {per_run} |")
+    if result.verdicts or result.not_judged:
+        lines += ["", *(f"- {verdict}" for verdict in result.verdicts),
+                  *(f"- not judged: {problem}" for problem in result.not_judged)]
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------- command line
+
+
+def parse_pairs(items: Sequence[str], what: str) -> list[tuple[str, str]]:
+    """``["env=simple_spread"]`` -> ``[("env", "simple_spread")]``, with an error naming a malformed item."""
+    pairs = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name or not value:
+            raise ValueError(f"bad {what} {item!r}: expected NAME=VALUE")
+        pairs.append((name, value))
+    return pairs
+
+
+def figure_main(figure: str, argv: Sequence[str]) -> None:
+    """``python -m cleanrl_marl.plots FIGURE ...``: draw the figure, print and write its table and verdicts."""
+    preset = FIGURES[figure]
+    parser = argparse.ArgumentParser(prog=f"python -m cleanrl_marl.plots {figure}", description=preset.title)
+    parser.add_argument("--summaries", type=Path, default=Path("benchmark") / "summaries" / figure,
+                        help="folder of the runs' CSV summaries (default benchmark/summaries/FIGURE)")
+    parser.add_argument("--out", type=Path, default=Path("benchmark") / "figures",
+                        help="folder of FIGURE.png, FIGURE.svg and FIGURE.md (default benchmark/figures)")
+    parser.add_argument("--name", default=figure, help="file name of the outputs, without suffix")
+    parser.add_argument("--keys", nargs="+", default=list(preset.keys), help="the curves' keys")
+    parser.add_argument("--lines", nargs="*", default=list(preset.line_by), help="fields that make the lines")
+    parser.add_argument("--panels", nargs="+", default=list(preset.panel_by), help="fields that make the panels")
+    parser.add_argument("--final", choices=[*FINAL_KEYS, "none"], default=preset.final or "none",
+                        help="final value from training episodes or evaluation episodes")
+    parser.add_argument("--final-episodes", type=int, default=preset.final_episodes,
+                        help=f"episodes a final value averages (default {FINAL_EPISODES})")
+    parser.add_argument("--claims", nargs="*", default=None,
+                        help=f"claims A>B to judge on each panel (default {' '.join(preset.claims) or 'none'})")
+    parser.add_argument("--test", choices=list(TESTS), default="welch", help="the test of each claim")
+    parser.add_argument("--only", nargs="+", default=[], metavar="FIELD=VALUE",
+                        help="keep only these runs (several values of a field: give it several times)")
+    parser.add_argument("--floor", nargs="+", default=[], metavar="PANEL=VALUE",
+                        help="a dashed reference line in a panel, e.g. simple_spread=-75.9")
+    args = parser.parse_args(argv)
+    only: dict[str, list[str]] = defaultdict(list)
+    for name, value in parse_pairs(args.only, "--only"):
+        only[name].append(value)
+    floors = {panel: float(value) for panel, value in parse_pairs(args.floor, "--floor")}
+    spec = FigureSpec(preset.title, tuple(args.keys), preset.ylabel, tuple(args.panels), tuple(args.lines),
+                      None if args.final == "none" else args.final, args.final_episodes,
+                      tuple(preset.claims if args.claims is None else args.claims) if args.final != "none" else ())
+    result = evaluate_figure(load_summaries(args.summaries, only), spec, args.test, strict_claims=args.claims is not None)
+    paths = draw_figure(result.bands, args.out / args.name, spec.title, spec.ylabel, floors=floors)
+    report = markdown_report(result, spec)
+    if report:
+        paths.append(args.out / f"{args.name}.md")
+        paths[-1].write_text(report)
+        print(report)
+    print("wrote " + ", ".join(str(p) for p in paths))
+
+
+def summarize_main(argv: Sequence[str]) -> None:
+    """``python -m cleanrl_marl.plots summarize RUN_DIR ...``: summaries of event folders made without the runner."""
+    parser = argparse.ArgumentParser(prog="python -m cleanrl_marl.plots summarize",
+                                     description="write CSV summaries of event folders")
+    parser.add_argument("event_dirs", nargs="+", type=Path, help="runs/<run> folders")
+    parser.add_argument("--experiment", required=True, help="the summaries' folder name")
+    parser.add_argument("--summaries", type=Path, default=Path("benchmark") / "summaries")
+    parser.add_argument("--bin-steps", type=int, default=DEFAULT_BIN_STEPS)
+    args = parser.parse_args(argv)
+    folder = args.summaries / args.experiment
+    folder.mkdir(parents=True, exist_ok=True)
+    for event_dir in args.event_dirs:
+        text = summarize_events(event_dir, {"experiment": args.experiment}, args.bin_steps)
+        summary = parse_summary(text)
+        path = folder / f"{summary.field('env')}__{summary.field('algorithm')}__{summary.field('seed')}.csv"
+        path.write_text(text)
+        print(f"wrote {path}")
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """The command-line entry point: a figure's name, or ``summarize``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    commands = [*FIGURES, "summarize"]
+    if not argv or argv[0] not in commands:
+        sys.exit(f"usage: python -m cleanrl_marl.plots {{{','.join(commands)}}} [options]  (--help after one)")
+    try:
+        if argv[0] == "summarize":
+            summarize_main(argv[1:])
+        else:
+            figure_main(argv[0], argv[1:])
+    except (ValueError, FileNotFoundError) as error:
+        sys.exit(f"error: {error}")
+
+
+if __name__ == "__main__":
+    main()

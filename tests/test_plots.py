@@ -1,0 +1,198 @@
+"""The plot tool on synthetic event files with known means: summaries, final values, CI bands, verdicts, CLI."""
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+from torch.utils.tensorboard import SummaryWriter  # noqa: E402
+
+from cleanrl_marl import plots  # noqa: E402
+
+T_975_DOF2 = 4.302652729911275  # the 97.5% quantile of Student's t with 2 degrees of freedom
+NUM_ENVS = 4
+STEPS = np.arange(1, 41) * 100 - 4  # episodes end every 100 env steps, like 25-step episodes on 4 copies
+
+
+def write_events(folder, env, algorithm, seed, values, steps=STEPS, key="charts/episodic_return", **extra):
+    """An event folder as a script writes it: the hyperparameters table and one scalar per step."""
+    writer = SummaryWriter(str(folder))
+    arguments = {"exp_name": algorithm, "env": env, "seed": seed, "num_envs": NUM_ENVS, "eval_episodes": 10, **extra}
+    writer.add_text("hyperparameters", "|param|value|\n|-|-|\n" + "\n".join(f"|{k}|{v}|" for k, v in arguments.items()))
+    for step, value in zip(steps, values):
+        writer.add_scalar(key, float(value), int(step))
+    writer.close()
+
+
+def write_summary(tmp_path, summaries, env, algorithm, seed, values, grid="", **kwargs):
+    events = tmp_path / "events" / f"{env}_{algorithm}_{seed}_{grid}"
+    write_events(events, env, algorithm, seed, values, **kwargs)
+    name = f"{env}__{algorithm}__{seed}" + (f"__{grid}" if grid else "")
+    (summaries / f"{name}.csv").write_text(plots.summarize_events(events, {"grid": grid}, bin_steps=1000))
+
+
+@pytest.fixture
+def fig6_summaries(tmp_path):
+    """Three seeds per algorithm; seed s adds (s - 2) to a known base curve, so the spread over seeds is 1."""
+    summaries = tmp_path / "summaries"
+    summaries.mkdir()
+    base = {"maddpg": -60.0, "matd3": -50.0, "m2atd3": -40.0}
+    for algorithm, level in base.items():
+        for seed in (1, 2, 3):
+            write_summary(tmp_path, summaries, "simple_spread", algorithm, seed,
+                          level + np.linspace(0, 10, len(STEPS)) + (seed - 2))
+    return summaries
+
+
+def test_summary_bins_keys_and_reads_back_the_run(tmp_path):
+    events = tmp_path / "run"
+    write_events(events, "simple_spread", "matd3", 7, np.arange(len(STEPS)), reward_mode="sum")
+    text = plots.summarize_events(events, {"experiment": "x"}, bin_steps=1000)
+    summary = plots.parse_summary(text)
+    assert summary.field("algorithm") == "matd3" and summary.field("seed") == "7"
+    assert summary.field("num_envs") == str(NUM_ENVS) and summary.field("experiment") == "x"
+    curve = summary.curve("charts/episodic_return")
+    # bin k holds steps 1000k .. 1000k + 999: the logged values 10k .. 10k + 9, of NUM_ENVS episodes each
+    np.testing.assert_array_equal(curve.steps, [996, 1996, 2996, 3996])
+    np.testing.assert_allclose(curve.values, [4.5, 14.5, 24.5, 34.5])
+    np.testing.assert_array_equal(curve.counts, [10 * NUM_ENVS] * 4)
+
+
+def test_summary_keeps_only_the_selected_keys(tmp_path):
+    events = tmp_path / "run"
+    write_events(events, "simple_spread", "matd3", 1, np.zeros(len(STEPS)), key="losses/actor_loss")
+    writer = SummaryWriter(str(events))
+    writer.add_scalar("qbias/estimate/agent_0", 1.5, 10)
+    writer.close()
+    summary = plots.parse_summary(plots.summarize_events(events))
+    assert list(summary.curves) == ["qbias/estimate/agent_0"]
+    with pytest.raises(ValueError, match="no key 'charts/episodic_return'"):
+        summary.curve("charts/episodic_return")
+
+
+def test_final_value_averages_the_last_episodes_weighting_a_partial_bin():
+    curve = plots.Curve(np.arange(1, 6) * 1000, np.array([1.0, 2, 3, 4, 5]), np.full(5, 200))
+    summary = plots.RunSummary({}, {"k": curve})
+    assert plots.final_value(summary, "k", 400) == pytest.approx(4.5)
+    assert plots.final_value(summary, "k", 300) == pytest.approx((5 * 200 + 4 * 100) / 300)
+    assert plots.final_value(summary, "k", 10_000) == pytest.approx(3.0)  # fewer episodes than asked: all of them
+
+
+def test_mean_band_has_the_known_mean_and_t_interval(fig6_summaries):
+    spec = plots.FIGURES["fig6"]
+    result = plots.evaluate_figure(plots.load_summaries(fig6_summaries), spec)
+    band = result.bands["simple_spread"]["MATD3"]
+    expected_mean = np.array([plots.read_summary(fig6_summaries / "simple_spread__matd3__2.csv")
+                              .curve("charts/episodic_return").values]).ravel()
+    np.testing.assert_allclose(band.mean, expected_mean, rtol=1e-5)
+    # the seeds differ by -1, 0, +1: standard deviation 1, half-width t * 1 / sqrt(3)
+    np.testing.assert_allclose(band.high - band.mean, T_975_DOF2 / math.sqrt(3), rtol=1e-4)
+    np.testing.assert_allclose(band.mean - band.low, T_975_DOF2 / math.sqrt(3), rtol=1e-4)
+    assert band.runs == 3
+    assert list(result.bands["simple_spread"]) == ["MADDPG", "MATD3", "M2ATD3"]
+
+
+def test_mean_band_interpolates_runs_logged_at_other_steps():
+    coarse = plots.Curve(np.array([0, 10, 20]), np.array([0.0, 10.0, 20.0]), np.ones(3))
+    fine = plots.Curve(np.arange(0, 25, 5), np.arange(0, 25, 5) + 2.0, np.ones(5))
+    band = plots.mean_band([coarse, fine])
+    np.testing.assert_array_equal(band.steps, [0, 10, 20])
+    np.testing.assert_allclose(band.mean, [1.0, 11.0, 21.0])
+
+
+@pytest.mark.parametrize("test", ["welch", "bootstrap"])
+def test_verdicts_held_not_held_and_not_separable(test):
+    judge = plots.TESTS[test]
+    high, low = [10.0, 10.5, 9.5, 10.2], [5.0, 5.5, 4.5, 5.2]
+    assert judge(high, low).verdict == "held"
+    assert judge(low, high).verdict == "not held"
+    overlapping = judge([1.0, 3.0, 2.0, 5.0], [2.0, 1.5, 4.0, 3.0])
+    assert overlapping.verdict == "not separable at this budget"
+    assert overlapping.low < 0 < overlapping.high
+    assert judge([1.0], [0.0, 0.5]).verdict == "not separable at this budget"
+
+
+def test_welch_matches_scipy_and_its_interval_is_centered_on_the_difference():
+    from scipy import stats
+
+    a, b = [3.0, 4.0, 5.0, 4.5], [1.0, 2.5, 2.0]
+    comparison = plots.welch_test(a, b)
+    assert comparison.p_value == pytest.approx(stats.ttest_ind(a, b, equal_var=False).pvalue)
+    assert (comparison.low + comparison.high) / 2 == pytest.approx(np.mean(a) - np.mean(b))
+
+
+def test_figure_cli_draws_png_and_svg_and_prints_verdicts(fig6_summaries, tmp_path, capsys):
+    out = tmp_path / "figures"
+    plots.main(["fig6", "--summaries", str(fig6_summaries), "--out", str(out), "--final-episodes", "40",
+                "--floor", "simple_spread=-75"])
+    printed = capsys.readouterr().out
+    assert (out / "fig6.png").read_bytes().startswith(b"\x89PNG")
+    svg = (out / "fig6.svg").read_text()
+    assert "env steps" in svg and "episodic team return" in svg and "M2ATD3 (n=3)" in svg and "random policy" in svg
+    # m2atd3 ends 10 above matd3 with a spread of 1 over seeds; the last 40 episodes are the last bin
+    assert "M2ATD3 > MATD3 on simple_spread: held (Welch's t, p = " in printed
+    assert "MATD3 > MADDPG on simple_spread: held" in printed
+    assert "not judged: claim 'mastd3>matd3': no line labelled ['mastd3']" in printed  # no runs of it
+    table_row = next(line for line in printed.splitlines() if line.startswith("| simple_spread | MATD3 |"))
+    last_bin_mean = -50.0 + np.linspace(0, 10, len(STEPS))[-10:].mean()
+    assert f"{last_bin_mean:.2f} +- {T_975_DOF2 / math.sqrt(3):.2f}" in table_row
+    assert (out / "fig6.md").read_text() in printed
+
+
+def test_fig7_lines_are_grid_values_and_claims_name_them(tmp_path, capsys):
+    summaries = tmp_path / "summaries"
+    summaries.mkdir()
+    for alpha, level in (("0.2", -50.0), ("0.5", -40.0), ("0.8", -40.2)):
+        for seed in (1, 2, 3):
+            write_summary(tmp_path, summaries, "simple_spread", "m2atd3", seed,
+                          np.full(len(STEPS), level + 0.5 * (seed - 2)), grid=f"alpha={alpha}")
+    plots.main(["fig7", "--summaries", str(summaries), "--out", str(tmp_path / "out"), "--test", "bootstrap",
+                "--name", "fig7_0.3"])
+    printed = capsys.readouterr().out
+    assert "alpha 0.5 > 0.2 on simple_spread: held (bootstrap" in printed
+    assert "alpha 0.5 > 0.8 on simple_spread: not separable at this budget" in printed
+    assert "alpha=0.8 (n=3)" in (tmp_path / "out" / "fig7_0.3.svg").read_text()
+    assert (tmp_path / "out" / "fig7_0.3.png").exists() and (tmp_path / "out" / "fig7_0.3.md").exists()
+
+
+def test_bad_claims_and_filters_are_named(fig6_summaries, tmp_path):
+    summaries = plots.load_summaries(fig6_summaries)
+    spec = plots.FigureSpec("t", ("charts/episodic_return",), "y", ("env",), ("algorithm",), claims=("ddpg>matd3",))
+    with pytest.raises(ValueError, match=r"claim 'ddpg>matd3': no line labelled \['ddpg'\]"):
+        plots.evaluate_figure(summaries, spec, strict_claims=True)
+    assert plots.evaluate_figure(summaries, spec).not_judged == [
+        "claim 'ddpg>matd3': no line labelled ['ddpg'] (lines: ['m2atd3', 'maddpg', 'matd3'])"]
+    with pytest.raises(SystemExit, match="no line labelled"):
+        plots.main(["fig6", "--summaries", str(fig6_summaries), "--out", str(tmp_path), "--claims", "matd3>ddpg"])
+    with pytest.raises(ValueError, match="bad claim 'matd3'"):
+        plots.parse_claim("matd3")
+    with pytest.raises(ValueError, match="unknown test 'ttest'"):
+        plots.evaluate_figure(summaries, plots.FIGURES["fig6"], test="ttest")
+    with pytest.raises(SystemExit, match="no summary in .* matches"):
+        plots.main(["fig6", "--summaries", str(fig6_summaries), "--only", "env=tank_battle"])
+    with pytest.raises(SystemExit, match="bad --floor 'simple_spread'"):
+        plots.main(["fig6", "--summaries", str(fig6_summaries), "--floor", "simple_spread"])
+    with pytest.raises(SystemExit, match="usage"):
+        plots.main(["fig99"])
+
+
+def test_fig5_draws_estimate_and_true_value_per_algorithm(tmp_path, capsys):
+    summaries = tmp_path / "summaries"
+    summaries.mkdir()
+    for algorithm, bias in (("matd3", -2.0), ("m2atd3", 0.5)):
+        for seed in (1, 2):
+            events = tmp_path / "events" / f"{algorithm}{seed}"
+            write_events(events, "simple_spread", algorithm, seed, np.full(5, -10.0 + bias + seed),
+                         steps=np.arange(1, 6) * 5000, key="qbias/estimate")
+            writer = SummaryWriter(str(events))
+            for step in np.arange(1, 6) * 5000:
+                writer.add_scalar("qbias/true_value", -10.0 + seed, int(step))
+            writer.close()
+            (summaries / f"{algorithm}{seed}.csv").write_text(plots.summarize_events(events, bin_steps=5000))
+    result = plots.evaluate_figure(plots.load_summaries(summaries), plots.FIGURES["fig5"])
+    assert set(result.bands) == {"MATD3", "M2ATD3"}
+    matd3 = result.bands["MATD3"]
+    np.testing.assert_allclose(matd3["estimate"].mean - matd3["true value"].mean, -2.0, rtol=1e-5)
+    plots.main(["fig5", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
+    assert (tmp_path / "out" / "fig5.svg").exists() and not (tmp_path / "out" / "fig5.md").exists()
