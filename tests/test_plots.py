@@ -64,9 +64,12 @@ def test_summary_keeps_only_the_selected_keys(tmp_path):
     write_events(events, "simple_spread", "matd3", 1, np.zeros(len(STEPS)), key="losses/actor_loss")
     writer = SummaryWriter(str(events))
     writer.add_scalar("qbias/estimate/agent_0", 1.5, 10)
+    writer.add_scalar("eval/episodic_return", 3.0, 100)
     writer.close()
     summary = plots.parse_summary(plots.summarize_events(events))
-    assert list(summary.curves) == ["qbias/estimate/agent_0"]
+    assert list(summary.curves) == ["eval/episodic_return", "qbias/estimate/agent_0"]
+    assert summary.curve("eval/episodic_return").counts.tolist() == [10]  # eval_episodes episodes per point
+    assert summary.curve("qbias/estimate/agent_0").counts.tolist() == [1]  # not episodes: one logged point
     with pytest.raises(ValueError, match="no key 'charts/episodic_return'"):
         summary.curve("charts/episodic_return")
 
