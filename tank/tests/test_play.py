@@ -10,10 +10,13 @@ import numpy as np
 import pytest
 
 from tank import battle_v0
-from tank.controllers import BotController, IdleController, PolicyController, random_policy
+from tank.controllers import BotController, IdleController, PolicyController, describe, random_policy
 from tank.game import DOWN, LEFT, RIGHT, UP, action_direction
 from tank.keyboard import PLAYER_ONE, PLAYER_TWO, SOLO, HumanPlayer, keys_to_action, pygame
-from tank.play import PlayWindow, build_controllers, build_parser, key_legend, main, run_episode
+from tank.episode import run_episode
+from tank.lineup import build_controllers
+from tank.play import main
+from tank.window import PlayWindow, key_legend
 from tank.recording import load_episode
 
 
@@ -107,17 +110,17 @@ def test_human_player_ignores_other_schemes_keys():
 
 
 @pytest.mark.parametrize(
-    ("argv", "schemes", "bot_teams"),
+    ("lineup", "schemes", "bot_teams"),
     [
-        (["--mode", "pvp"], {"red": PLAYER_ONE, "blue": PLAYER_TWO}, set()),
-        (["--mode", "pvb"], {"red": SOLO}, {"blue"}),
-        (["--mode", "pvb", "--human-team", "blue"], {"blue": SOLO}, {"red"}),
-        (["--mode", "bvb"], {}, {"red", "blue"}),
+        ({"mode": "pvp"}, {"red": PLAYER_ONE, "blue": PLAYER_TWO}, set()),
+        ({"mode": "pvb"}, {"red": SOLO}, {"blue"}),
+        ({"mode": "pvb", "human_team": "blue"}, {"blue": SOLO}, {"red"}),
+        ({"mode": "bvb"}, {}, {"red", "blue"}),
     ],
 )
-def test_modes_assign_keyboards_and_bots(argv, schemes, bot_teams):
+def test_modes_assign_keyboards_and_bots(lineup, schemes, bot_teams):
     env = _env()
-    controllers, humans = build_controllers(env, build_parser().parse_args(argv))
+    controllers, humans = build_controllers(env, **lineup)
     assert sorted(controllers) == sorted(env.possible_agents)
     assert {("red", "blue")[h.team]: h.scheme for h in humans} == schemes
     for agent, controller in controllers.items():
@@ -188,6 +191,50 @@ def test_policy_hook_drives_a_team(tmp_path):
     first = episode.actions[0, red]
     assert np.all(np.abs(first) < 1.0) and len(np.unique(first)) > 3, "random continuous actions, not bot sticks"
     assert episode.states is not None and episode.states.shape[0] == episode.num_steps + 1
+
+
+def _fire_ahead(agent, observation_space, action_space):
+    """A policy factory given in code: every tank stands and fires."""
+    return lambda observation: np.array([0.0, 0.0, 1.0], np.float32)
+
+
+def test_policy_factories_from_code_drive_a_team(tmp_path, capsys):
+    path = tmp_path / "coded.npz"
+    argv = ["--mode", "bvb", "--headless", "--seed", "1", "--max-steps", "6", "--record", str(path)]
+    assert main(argv, policy_factories={"blue": _fire_ahead}) == 0
+    episode = load_episode(path)
+    blue = [i for i, team in enumerate(episode.teams) if team == "blue"]
+    assert {episode.metadata["controllers"][episode.agents[i]] for i in blue} == {
+        f"policy:{__name__}:_fire_ahead"}
+    np.testing.assert_array_equal(episode.actions[:, blue], np.tile([0.0, 0.0, 1.0], (6, len(blue), 1)))
+    red = [i for i, team in enumerate(episode.teams) if team == "red"]
+    assert not np.array_equal(episode.actions[:, red], np.tile([0.0, 0.0, 1.0], (6, len(red), 1)))  # red: the bot
+    assert "episode 6 steps: a draw" in capsys.readouterr().out
+    assert episode.metadata["reason"] == "time_up" and episode.metadata["winner"] == "draw"
+
+
+@pytest.mark.parametrize(
+    ("argv", "factories", "message"),
+    [
+        (["--mode", "pvb"], {"red": _fire_ahead}, "policy_factories['red']: the red team is played from the keyboard"),
+        (["--mode", "bvb", "--headless", "--red-policy", "tank.controllers:random_policy"], {"red": _fire_ahead},
+         "--red-policy: the red team already has a policy factory given in code"),
+        (["--mode", "bvb", "--headless"], {"green": _fire_ahead}, "policy_factories: unknown team 'green'"),
+        (["--mode", "bvb", "--headless", "--task", "scoring"], {"blue": _fire_ahead},
+         "policy_factories['blue']: this scenario has no blue tanks"),
+    ],
+)
+def test_bad_policy_factories_are_named(argv, factories, message, capsys):
+    with pytest.raises(SystemExit):
+        main(argv, policy_factories=factories)
+    assert message in capsys.readouterr().err
+
+
+def test_policy_factory_lets_a_player_take_the_other_team():
+    env = _env()
+    controllers, humans = build_controllers(env, mode="pvb", human_team="blue", policies={"red": (_fire_ahead, "f")})
+    assert [("red", "blue")[h.team] for h in humans] == ["blue"]
+    assert {describe(c) for a, c in controllers.items() if a.startswith("red_")} == {"policy:f"}
 
 
 def test_policy_controller_checks_the_action():
@@ -284,10 +331,10 @@ def test_main_opens_a_window_for_two_players(monkeypatch, tmp_path, capsys):
 
 
 def test_without_a_screen_the_tool_says_so(monkeypatch, capsys):
-    import tank.play
+    import tank.window
 
     # as if SDL had fallen back to an invisible driver on its own
-    monkeypatch.setattr(tank.play, "_driver_chosen_by_user", lambda: False)
+    monkeypatch.setattr(tank.window, "_driver_chosen_by_user", lambda: False)
     assert main(["--mode", "bvb", "--max-steps", "3", "--fps", "0"]) == 1
     assert "cannot open a window" in capsys.readouterr().err
 
@@ -302,3 +349,19 @@ def test_wait_for_key_returns_on_a_key_or_quit():
     window.wait_for_key(env.game, "TIME UP")
     assert window.quit
     window.close()
+
+
+@pytest.mark.parametrize(
+    ("outcome", "banner"),
+    [
+        ({"winner": "red", "reason": "base_destroyed"}, "RED WINS"),
+        ({"winner": "draw", "reason": "tanks_destroyed"}, "DRAW"),
+        ({"winner": "draw", "reason": "time_up"}, "TIME UP: DRAW"),
+        ({"winner": None, "reason": "time_up"}, "TIME UP"),
+        ({"winner": None, "reason": "tanks_destroyed"}, "GAME OVER"),
+    ],
+)
+def test_outcome_banner(outcome, banner):
+    from tank.window import outcome_message
+
+    assert outcome_message(outcome) == f"{banner} - press a key"
