@@ -112,6 +112,6 @@ def _enemy_in_line(game: Game, tank: Tank, enemies: list[tuple[int, int]]) -> in
                 return RIGHT if c > tank.col else LEFT
         elif c == tank.col:
             lo, hi = sorted((r, tank.row))
-            if not any(game.terrain_rows[k][c] for k in range(lo + 1, hi)):
+            if not any([row[c] for row in game.terrain_rows[lo + 1 : hi]]):
                 return DOWN if r > tank.row else UP
     return None
