@@ -11,9 +11,11 @@ array operations. They reproduce mpe2 1.2 with continuous actions:
 tests/test_batched_mpe.py steps both side by side from the same state and checks
 observations, rewards and truncation agree. See docs/batched_mpe.md.
 
-Differences from mpe2, on purpose: out-of-bounds or NaN actions raise ValueError
-(mpe2's wrapper clips them with a warning), there is no rendering, and the reset
-positions come from this class's own random generator (same distributions).
+Differences from mpe2, on purpose: actions are not checked here (``cleanrl_marl.envs``,
+the layer the scripts use, checks them once for every backend; mpe2's wrapper clips them
+with a warning), there is no rendering, the reset positions come from this class's own
+random generator (same distributions), and ``get_state`` / ``set_state`` snapshot and
+restore every copy exactly (the Q-bias tool rolls out from restored states).
 """
 
 from __future__ import annotations
@@ -119,35 +121,27 @@ def _require_positive_int(name: str, value: Any) -> int:
     return int(value)
 
 
-def _world_of(mpe2_env: Any) -> Any:
-    """The mpe2 World object behind a (parallel or AEC) mpe2 env."""
-    world = getattr(getattr(mpe2_env, "unwrapped", None), "world", None)
-    if world is None:
-        raise TypeError(f"expected an mpe2 env with .unwrapped.world, got {type(mpe2_env).__name__}")
-    return world
-
-
 class _BatchedMPE:
-    """What both tasks share: validation, seeding, step counting and truncation.
+    """What both tasks share: seeding, step counting, truncation, snapshots.
 
-    Subclasses set `agents` and the sizes before calling this __init__, and
-    implement `_allocate_state`, `_sample_state`, `_apply_actions` (physics of
-    one step), `observations`, `_rewards` and `_load_world`.
+    Subclasses call this ``__init__`` with their agents and sizes, then allocate the state
+    arrays named in ``STATE`` (each shaped (num_envs, ...)), and implement ``_sample_state``,
+    ``_apply_actions`` (physics of one step), ``observations`` and ``_rewards``.
     """
 
-    agents: list[str]
-    observation_sizes: list[int]
-    action_sizes: list[int]
+    STATE: tuple[str, ...] = ()
 
-    def __init__(self, num_envs: int, max_cycles: int) -> None:
+    def __init__(self, num_envs: int, max_cycles: int, agents: list[str], observation_sizes: list[int],
+                 action_sizes: list[int]) -> None:
         self.num_envs = _require_positive_int("num_envs", num_envs)
         self.max_cycles = _require_positive_int("max_cycles", max_cycles)
-        self.action_low = [np.zeros(size, dtype=np.float32) for size in self.action_sizes]
-        self.action_high = [np.ones(size, dtype=np.float32) for size in self.action_sizes]
+        self.agents = list(agents)
+        self.observation_sizes = list(observation_sizes)
+        self.action_sizes = list(action_sizes)
+        self.action_lows = [np.zeros(size, dtype=np.float32) for size in self.action_sizes]
+        self.action_highs = [np.ones(size, dtype=np.float32) for size in self.action_sizes]
         self._rng = np.random.default_rng()
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
-        self._allocate_state()
-        self._sample_state(np.ones(self.num_envs, dtype=bool))
 
     @property
     def num_agents(self) -> int:
@@ -176,56 +170,36 @@ class _BatchedMPE:
     def step(self, actions: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
         """Step every copy once.
 
-        actions: per agent, (num_envs, action_size) within [0, 1].
-        Returns (observations per agent, rewards (num_envs, n_agents) float32,
+        actions: per agent, (num_envs, action_size) within [0, 1] (not checked here).
+        Returns (observations per agent, rewards (num_envs, num_agents) float32,
         truncated (num_envs,) bool). No automatic reset: a truncated copy stays
         truncated until `reset_envs` re-samples it.
         """
-        checked = self._check_actions(actions)
-        self._apply_actions(checked)
+        self._apply_actions(actions)
         self._steps += 1
         rewards = self._rewards().astype(np.float32)
         return self.observations(), rewards, self._steps >= self.max_cycles
 
-    def load_state_from(self, env_index: int, mpe2_env: Any) -> None:
-        """Copy the state of a live mpe2 env of the same task into copy env_index."""
-        if not 0 <= env_index < self.num_envs:
-            raise IndexError(f"env_index {env_index} out of range for num_envs={self.num_envs}")
-        world = _world_of(mpe2_env)
-        names = [agent.name for agent in world.agents]
-        if names != self.agents:
-            raise ValueError(f"mpe2 env has agents {names}, this batched env has {self.agents}")
-        self._load_world(env_index, world, mpe2_env.unwrapped)
-        self._steps[env_index] = mpe2_env.unwrapped.steps
+    def get_state(self) -> dict[str, np.ndarray]:
+        """A copy of every copy's full state (positions, velocities, ..., ``steps``)."""
+        state = {name: getattr(self, name).copy() for name in self.STATE}
+        state["steps"] = self._steps.copy()
+        return state
 
-    def _check_actions(self, actions: list[np.ndarray]) -> list[np.ndarray]:
-        if len(actions) != self.num_agents:
-            raise ValueError(f"expected actions for {self.num_agents} agents {self.agents}, got {len(actions)}")
-        checked = []
-        for name, size, action in zip(self.agents, self.action_sizes, actions):
-            action = np.asarray(action)
-            if not np.issubdtype(action.dtype, np.floating):
-                action = action.astype(np.float64)
-            if action.shape != (self.num_envs, size):
-                raise ValueError(f"action of {name}: expected shape ({self.num_envs}, {size}), got {action.shape}")
-            # min/max are False against the bounds when NaN is present, so one test covers both.
-            if not (action.min() >= 0.0 and action.max() <= 1.0):
-                self._raise_bad_values(name, action)
-            checked.append(action)
-        return checked
-
-    @staticmethod
-    def _raise_bad_values(name: str, action: np.ndarray) -> None:
-        if np.isnan(action).any():
-            env = int(np.argwhere(np.isnan(action))[0, 0])
-            raise ValueError(f"action of {name}: NaN in env {env}")
-        env, dim = np.argwhere((action < 0.0) | (action > 1.0))[0]
-        raise ValueError(f"action of {name}: value {float(action[env, dim])} at env {env}, dim {dim} is outside [0, 1]")
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a state taken by :meth:`get_state` (of this or another env of the same task and size)."""
+        expected = {*self.STATE, "steps"}
+        if set(state) != expected:
+            raise ValueError(f"set_state: expected the keys {sorted(expected)}, got {sorted(state)}")
+        current = self.get_state()
+        for name, value in state.items():
+            if np.shape(value) != current[name].shape:
+                raise ValueError(f"set_state: {name!r} has shape {np.shape(value)}, expected {current[name].shape}")
+        for name in self.STATE:
+            getattr(self, name)[...] = state[name]
+        self._steps[...] = state["steps"]
 
     # Task-specific parts.
-    def _allocate_state(self) -> None:
-        raise NotImplementedError
-
     def _sample_state(self, mask: np.ndarray) -> None:
         raise NotImplementedError
 
@@ -233,9 +207,6 @@ class _BatchedMPE:
         raise NotImplementedError
 
     def _rewards(self) -> np.ndarray:
-        raise NotImplementedError
-
-    def _load_world(self, env_index: int, world: Any, raw_env: Any) -> None:
         raise NotImplementedError
 
     def observations(self) -> list[np.ndarray]:
@@ -256,6 +227,7 @@ class BatchedSimpleSpread(_BatchedMPE):
 
     AGENT_SIZE = 0.15
     DIM_C = 2
+    STATE = ("agent_pos", "agent_vel", "landmark_pos")
 
     def __init__(self, num_envs: int, max_cycles: int = 25, N: int = 3, local_ratio: float = 0.5,
                  continuous_actions: bool = True) -> None:
@@ -263,20 +235,17 @@ class BatchedSimpleSpread(_BatchedMPE):
             raise ValueError("BatchedSimpleSpread supports continuous_actions=True only")
         if not 0.0 <= local_ratio <= 1.0:
             raise ValueError(f"local_ratio is a proportion in [0, 1], got {local_ratio!r}")
-        self.n = _require_positive_int("N", N)
+        n = self.n = _require_positive_int("N", N)
+        super().__init__(num_envs, max_cycles, agents=[f"agent_{i}" for i in range(n)],
+                         observation_sizes=[4 + 2 * n + (2 + self.DIM_C) * (n - 1)] * n,
+                         action_sizes=[MOVE_ACTION_SIZE] * n)
         self.local_ratio = float(local_ratio)
-        self.agents = [f"agent_{i}" for i in range(self.n)]
-        self.action_sizes = [MOVE_ACTION_SIZE] * self.n
-        self.observation_sizes = [4 + 2 * self.n + (2 + self.DIM_C) * (self.n - 1)] * self.n
         # others[i] = indices of the agents other than i, in world order.
-        self._others = np.array([[k for k in range(self.n) if k != i] for i in range(self.n)], dtype=np.intp)
-        self._pairs = AgentPairs(self.n)
-        super().__init__(num_envs, max_cycles)
-
-    def _allocate_state(self) -> None:
-        self.agent_pos = np.zeros((self.num_envs, self.n, 2))
-        self.agent_vel = np.zeros((self.num_envs, self.n, 2))
-        self.landmark_pos = np.zeros((self.num_envs, self.n, 2))
+        self._others = np.array([[k for k in range(n) if k != i] for i in range(n)], dtype=np.intp)
+        self._pairs = AgentPairs(n)
+        self.agent_pos = np.zeros((self.num_envs, n, 2))
+        self.agent_vel = np.zeros((self.num_envs, n, 2))
+        self.landmark_pos = np.zeros((self.num_envs, n, 2))
 
     def _sample_state(self, mask: np.ndarray) -> None:
         count = int(mask.sum())
@@ -309,14 +278,6 @@ class BatchedSimpleSpread(_BatchedMPE):
         by_env[..., 4 + 2 * n : 2 + 4 * n] = to_others.reshape(num_envs, n, -1)
         return list(obs)
 
-    def _load_world(self, env_index: int, world: Any, raw_env: Any) -> None:
-        if raw_env.local_ratio != self.local_ratio:
-            raise ValueError(f"mpe2 env has local_ratio {raw_env.local_ratio}, this one {self.local_ratio}")
-        for i, agent in enumerate(world.agents):
-            self.agent_pos[env_index, i] = agent.state.p_pos
-            self.agent_vel[env_index, i] = agent.state.p_vel
-        for j, landmark in enumerate(world.landmarks):
-            self.landmark_pos[env_index, j] = landmark.state.p_pos
 
 
 class BatchedSimpleSpeakerListener(_BatchedMPE):
@@ -331,16 +292,14 @@ class BatchedSimpleSpeakerListener(_BatchedMPE):
     NUM_LANDMARKS = 3
     DIM_C = 3
     LANDMARK_COLORS = np.array([[0.65, 0.15, 0.15], [0.15, 0.65, 0.15], [0.15, 0.15, 0.65]])
+    STATE = ("speaker_pos", "listener_pos", "listener_vel", "landmark_pos", "landmark_colors", "goal", "message")
 
     def __init__(self, num_envs: int, max_cycles: int = 25, continuous_actions: bool = True) -> None:
         if not continuous_actions:
             raise ValueError("BatchedSimpleSpeakerListener supports continuous_actions=True only")
-        self.agents = ["speaker_0", "listener_0"]
-        self.action_sizes = [self.DIM_C, MOVE_ACTION_SIZE]
-        self.observation_sizes = [3, 2 + 2 * self.NUM_LANDMARKS + self.DIM_C]
-        super().__init__(num_envs, max_cycles)
-
-    def _allocate_state(self) -> None:
+        super().__init__(num_envs, max_cycles, agents=["speaker_0", "listener_0"],
+                         observation_sizes=[3, 2 + 2 * self.NUM_LANDMARKS + self.DIM_C],
+                         action_sizes=[self.DIM_C, MOVE_ACTION_SIZE])
         num_envs = self.num_envs
         # The speaker's position is sampled (as in mpe2) but never observed or used.
         self.speaker_pos = np.zeros((num_envs, 2))
@@ -364,7 +323,7 @@ class BatchedSimpleSpeakerListener(_BatchedMPE):
     def _apply_actions(self, actions: list[np.ndarray]) -> None:
         speaker_action, listener_action = actions
         integrate(self.listener_pos, self.listener_vel, movement_force(listener_action))
-        self.message = speaker_action.astype(np.float64)
+        self.message[...] = speaker_action  # in place: get_state / set_state hold on to the arrays
 
     def _goal_pos(self) -> np.ndarray:
         return self.landmark_pos[np.arange(self.num_envs), self.goal]
@@ -380,17 +339,6 @@ class BatchedSimpleSpeakerListener(_BatchedMPE):
             [self.listener_vel, to_landmarks.reshape(self.num_envs, -1), self.message], axis=1
         )
         return [goal_color.astype(np.float32), listener_obs.astype(np.float32)]
-
-    def _load_world(self, env_index: int, world: Any, raw_env: Any) -> None:
-        speaker, listener = world.agents
-        self.goal[env_index] = world.landmarks.index(speaker.goal_b)
-        self.speaker_pos[env_index] = speaker.state.p_pos
-        self.listener_pos[env_index] = listener.state.p_pos
-        self.listener_vel[env_index] = listener.state.p_vel
-        self.message[env_index] = speaker.state.c
-        for j, landmark in enumerate(world.landmarks):
-            self.landmark_pos[env_index, j] = landmark.state.p_pos
-            self.landmark_colors[env_index, j] = landmark.color
 
 
 BATCHED_TASKS: dict[str, type[_BatchedMPE]] = {

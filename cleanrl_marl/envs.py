@@ -1,68 +1,122 @@
 """Environments by id, vectorised, with the same arrays for every algorithm script.
 
-This is the one module the four algorithm scripts share. ``make_env(env_id, num_envs, ...)``
-returns a :class:`MultiAgentVecEnv`: ``num_envs`` copies of a multi-agent task stepped together,
-with auto-reset, that speaks in per-agent numpy arrays instead of PettingZoo's dicts:
+This is the one module the four algorithm scripts share. Every env id is one :class:`EnvSpec` in
+:data:`REGISTRY`; ``make_env(env_id, num_envs)`` looks it up and returns a :class:`VecEnv`:
+``num_envs`` copies of a multi-agent task stepped together, with auto-reset, that speaks in
+per-agent numpy arrays instead of PettingZoo's dicts:
 
 - observations: a list with one ``(num_envs, obs_size_i)`` float32 array per agent,
-- actions: a list with one ``(num_envs, action_size_i)`` array per agent, inside the env's bounds,
-- rewards, terminations, truncations: ``(num_envs, n_agents)`` arrays.
+- actions: a list with one ``(num_envs, action_size_i)`` array per agent, **in [-1, 1]** (the
+  actors' tanh range); the env layer rescales them to each agent's action bounds,
+- rewards, terminations, truncations: ``(num_envs, num_agents)`` arrays.
 
 Agents keep one fixed order (``possible_agents``), so heterogeneous agents (the speaker's 3
 observations and actions, the listener's 11 and 5) need no padding. An agent that is gone from
 PettingZoo's ``agents`` (a destroyed tank) is reported with zero observations, zero reward and
 ``termination=True`` until its episode ends (SuperSuit's "black death" convention).
 
-When a copy's episode ends, ``step`` returns that copy's first observation of the next episode
-and puts the real last observation in ``infos["final_observations"]``; finished episodes'
-statistics are in ``infos["episodes"]`` (see :class:`EpisodeStats`). See docs/envs.md for the
-reward conventions and what the logged return means.
+When a copy's episode ends, ``step`` returns that copy's first observation of the next episode;
+``infos["real_next_observations"]`` holds every copy's observation after the step, before any
+auto-reset (the one a transition's ``next_obs`` must be). ``infos["executed_actions"]`` holds the
+actions the env carried out, in [-1, 1] (an action mask may have changed them), and finished
+episodes' statistics are in ``infos["episodes"]`` (:class:`EpisodeStats`). See docs/envs.md.
 """
 
 from __future__ import annotations
 
 import importlib
-import sys
-from dataclasses import dataclass
-from typing import Any, Callable
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
-
-MPE_TASKS = {
-    "simple_spread": ("mpe2.simple_spread_v4", {"N": 3}),
-    "simple_speaker_listener": ("mpe2.simple_speaker_listener_v4", {}),
-}
-TANK_TASKS = {
-    "tank_scoring": "tank.scoring_v0",
-    "tank_battle": "tank.battle_v0",
-}
-ENV_IDS = tuple(MPE_TASKS) + tuple(TANK_TASKS)
-"""The env ids the scripts know by name; any ``package.module`` with a ``parallel_env()`` also works."""
 
 # How the per-agent rewards of a task become the rewards every agent is trained on.
 #   "sum":        each agent gets the sum of all agents' rewards (openai/maddpg's shared reward)
 #   "shared":     the task already gives every agent the same reward; used as it is
 #   "individual": each agent keeps its own reward
 REWARD_MODES = ("sum", "shared", "individual")
-DEFAULT_REWARD_MODE = {
-    "simple_spread": "sum",
-    "simple_speaker_listener": "shared",
-    "tank_scoring": "individual",
-    "tank_battle": "individual",
-}
-
 MPE_BACKENDS = ("batched", "mpe2")
 
-# The scripts' defaults are the paper's MPE settings; these env ids change some of them.
-# Tank (paper Sec. 6.2): lr 5e-4, batch 512, 2x128 layers, 120,000 steps, 20 evaluation
-# episodes every 5,000 steps. The buffer, warm-up and update interval are not in the paper:
-# the buffer is sized for a laptop (each tank transition holds ~23k floats, docs/envs.md).
-_TANK_DEFAULTS = {
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """Everything the scripts need to know about one env id."""
+
+    module: str
+    """PettingZoo module whose ``parallel_env(**kwargs)`` makes the env"""
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """passed to ``parallel_env``"""
+    reward_mode: str = "individual"
+    """one of :data:`REWARD_MODES`"""
+    max_cycles: int | None = None
+    """default episode length (passed as ``max_cycles``); None keeps the env's own"""
+    batched: str | None = None
+    """the task's name in ``cleanrl_marl.batched_mpe``, when a batched numpy backend exists"""
+    action_mask: str | None = None
+    """``module:function(action, mask) -> executed action`` applying ``infos[agent]["action_mask"]``"""
+    scenario_files: bool = False
+    """whether ``parallel_env(scenario=path)`` takes a scenario workbook (``--scenario``)"""
+    train_defaults: Mapping[str, Any] = field(default_factory=dict)
+    """the algorithm scripts' ``Args`` defaults that differ for this env (``--help`` shows them)"""
+
+
+# Tank (paper Sec. 6.2): lr 5e-4, gamma 0.95, batch 512, 2x128 heads, 120,000 steps, 20 evaluation
+# episodes every 5,000 steps. The rest (buffer, warm-up, update interval, noise) is chosen by
+# measurement: docs/matd3.md#tank.
+TANK_TRAIN_DEFAULTS = {
     "total_timesteps": 120_000, "actor_learning_rate": 5e-4, "critic_learning_rate": 5e-4,
-    "batch_size": 512, "hidden_dim": 128, "buffer_size": 30_000, "learning_starts": 5_000,
-    "eval_interval": 5_000, "eval_episodes": 20,
+    "batch_size": 512, "hidden_dim": 128, "buffer_size": 120_000, "learning_starts": 5_000,
+    "train_frequency": 40, "exploration_noise": 0.3, "eval_interval": 5_000, "eval_episodes": 20,
 }
-ENV_DEFAULTS: dict[str, dict[str, Any]] = {"tank_scoring": _TANK_DEFAULTS, "tank_battle": _TANK_DEFAULTS}
+
+REGISTRY: dict[str, EnvSpec] = {
+    "simple_spread": EnvSpec(
+        "mpe2.simple_spread_v4", {"N": 3, "continuous_actions": True}, reward_mode="sum", max_cycles=25,
+        batched="simple_spread",
+    ),
+    "simple_speaker_listener": EnvSpec(
+        "mpe2.simple_speaker_listener_v4", {"continuous_actions": True}, reward_mode="shared", max_cycles=25,
+        batched="simple_speaker_listener",
+    ),
+    "tank_scoring": EnvSpec(
+        "tank.scoring_v0", action_mask="tank.game:apply_move_mask", scenario_files=True,
+        train_defaults=TANK_TRAIN_DEFAULTS,
+    ),
+    "tank_battle": EnvSpec(
+        "tank.battle_v0", action_mask="tank.game:apply_move_mask", scenario_files=True,
+        train_defaults=TANK_TRAIN_DEFAULTS,
+    ),
+}
+"""The env ids the scripts know by name; any ``package.module`` with a ``parallel_env()`` also works."""
+
+
+def env_spec(env_id: str) -> EnvSpec:
+    """The :class:`EnvSpec` of ``env_id``: a registered id, or a PettingZoo module path."""
+    if env_id in REGISTRY:
+        return REGISTRY[env_id]
+    if "." in env_id:
+        return EnvSpec(env_id)
+    raise ValueError(
+        f"unknown env id {env_id!r}: use one of {', '.join(REGISTRY)} "
+        "or a PettingZoo module path such as 'mpe2.simple_push_v3'"
+    )
+
+
+def train_defaults(argv: list[str]) -> dict[str, Any]:
+    """The ``Args`` defaults of the env that ``--env`` names in ``argv`` (``EnvSpec.train_defaults``).
+
+    The scripts call ``tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:])))``, so
+    ``--env tank_scoring`` starts from the paper's tank settings, ``--help`` shows the effective
+    values, and flags given on the command line still win. An unknown id gives no defaults here
+    (``make_env`` reports it).
+    """
+    env_id = None
+    for i, token in enumerate(argv):
+        if token == "--env" and i + 1 < len(argv):
+            env_id = argv[i + 1]
+        elif token.startswith("--env="):
+            env_id = token.split("=", 1)[1]
+    return dict(REGISTRY[env_id].train_defaults) if env_id in REGISTRY else {}
 
 
 @dataclass
@@ -73,79 +127,132 @@ class EpisodeStats:
     team's reward. For "sum" and "individual" tasks that is the sum over steps and agents of the
     task's own per-agent rewards; for "shared" tasks (every agent gets the same reward) it is the
     sum over steps of that one reward, counted once. ``agent_returns`` are each agent's own task
-    rewards summed over the episode, before any team-reward mixing.
+    rewards summed over the episode, before any team-reward mixing. ``outcomes`` are the
+    episodes' ``infos[agent]["outcome"]`` where the env reports one (tank), else None.
     """
 
     team_return: np.ndarray
     agent_returns: np.ndarray
     length: np.ndarray
+    outcomes: list[Any]
 
 
-class MultiAgentVecEnv:
-    """Common behaviour of the vector envs: bounds, action checks, reward mode, episode bookkeeping.
+class Backend(Protocol):
+    """What :class:`VecEnv` needs from a way of running ``num_envs`` copies of a task."""
 
-    Subclasses implement ``_reset_all(seed)`` and ``_step_all(actions)``.
+    agents: list[str]
+    observation_sizes: list[int]
+    action_lows: list[np.ndarray]
+    action_highs: list[np.ndarray]
+    observation_layouts: list[Any]
+
+    def reset(self, seed: int | None) -> list[np.ndarray]: ...
+
+    def step(self, actions: list[np.ndarray]) -> tuple:
+        """Step every copy with env-scaled actions; reset the copies that ended.
+
+        Returns (observations, rewards, terminations, truncations, real_next_observations,
+        executed_actions, outcomes): outcomes maps a finished copy's index to its outcome info.
+        """
+        ...
+
+    def render(self, index: int) -> Any: ...
+
+    def close(self) -> None: ...
+
+
+class VecEnv:
+    """``num_envs`` copies of a task: one action check, reward modes, episode bookkeeping.
+
+    Built by :func:`make_env`. Attributes: ``agents``, ``num_agents``, ``num_envs``,
+    ``observation_sizes``, ``action_sizes``, ``action_lows`` / ``action_highs`` (the env's own
+    bounds), ``observation_layouts`` (per agent, the env's ``observation_layout`` or None) and
+    ``reward_mode``.
     """
 
-    def __init__(
-        self,
-        env_id: str,
-        agents: list[str],
-        num_envs: int,
-        observation_sizes: list[int],
-        action_lows: list[np.ndarray],
-        action_highs: list[np.ndarray],
-        reward_mode: str,
-    ) -> None:
+    def __init__(self, backend: Backend, num_envs: int, reward_mode: str) -> None:
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
-        self.env_id = env_id
-        self.agents = list(agents)
+        self._backend = backend
+        self.agents = list(backend.agents)
         self.num_envs = num_envs
-        self.observation_sizes = [int(s) for s in observation_sizes]
-        self.action_sizes = [int(np.prod(low.shape)) for low in action_lows]
-        self.action_lows = [np.asarray(low, dtype=np.float32) for low in action_lows]
-        self.action_highs = [np.asarray(high, dtype=np.float32) for high in action_highs]
+        self.observation_sizes = [int(size) for size in backend.observation_sizes]
+        self.action_lows = [np.asarray(low, dtype=np.float32) for low in backend.action_lows]
+        self.action_highs = [np.asarray(high, dtype=np.float32) for high in backend.action_highs]
+        self.action_sizes = [int(low.shape[0]) for low in self.action_lows]
+        self.observation_layouts = list(backend.observation_layouts)
         self.reward_mode = reward_mode
-        self._episode_returns = np.zeros((num_envs, len(agents)), dtype=np.float64)
+        self._half_ranges = [(high - low) * 0.5 for low, high in zip(self.action_lows, self.action_highs)]
+        self._episode_returns = np.zeros((num_envs, len(self.agents)), dtype=np.float64)
         self._episode_lengths = np.zeros(num_envs, dtype=np.int64)
 
     @property
-    def n_agents(self) -> int:
+    def num_agents(self) -> int:
         return len(self.agents)
 
     def reset(self, seed: int | None = None) -> list[np.ndarray]:
         """Reset every copy (copy k is seeded with ``seed + k``) and return the first observations."""
         self._episode_returns[:] = 0.0
         self._episode_lengths[:] = 0
-        return self._reset_all(seed)
+        return self._backend.reset(seed)
 
     def step(
         self, actions: list[np.ndarray]
     ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every copy; finished copies are reset (see the module docstring)."""
+        """Step every copy with per-agent actions in [-1, 1]; finished copies are reset."""
         self._check_actions(actions)
-        observations, rewards, terminations, truncations, final_observations = self._step_all(actions)
+        env_actions = [low + (a + 1.0) * half for a, low, half in zip(actions, self.action_lows, self._half_ranges)]
+        observations, rewards, terminations, truncations, real_next, executed, outcomes = self._backend.step(
+            env_actions
+        )
         self._episode_returns += rewards
         self._episode_lengths += 1
+        infos: dict[str, Any] = {
+            "real_next_observations": real_next,
+            # the backend hands back the same list when nothing (no mask) changed the actions
+            "executed_actions": actions if executed is env_actions else self._to_unit(executed),
+        }
         done = np.all(terminations | truncations, axis=1)
-        infos: dict[str, Any] = {"final_observations": final_observations, "done": done}
         if done.any():
             infos["episodes"] = EpisodeStats(
                 team_return=self._team_return(self._episode_returns[done]),
                 agent_returns=self._episode_returns[done].copy(),
                 length=self._episode_lengths[done].copy(),
+                outcomes=[outcomes.get(k) for k in np.flatnonzero(done)],
             )
             self._episode_returns[done] = 0.0
             self._episode_lengths[done] = 0
         return observations, self._training_rewards(rewards), terminations, truncations, infos
 
+    def get_state(self) -> dict[str, np.ndarray]:
+        """A snapshot of every copy's full state (the batched MPE backend only; see ``batched_mpe``)."""
+        if not isinstance(self._backend, BatchedMPEBackend):
+            raise ValueError("only the batched MPE backend snapshots its state (make_env(..., mpe_backend='batched'))")
+        return self._backend.batch.get_state()
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore a snapshot taken by :meth:`get_state`; episode statistics restart from zero."""
+        if not isinstance(self._backend, BatchedMPEBackend):
+            raise ValueError("only the batched MPE backend restores a state (make_env(..., mpe_backend='batched'))")
+        self._backend.batch.set_state(state)
+        self._episode_returns[:] = 0.0
+        self._episode_lengths[:] = 0
+
+    def render(self, index: int = 0) -> Any:
+        """Copy ``index``'s frame (an RGB array for envs made with ``render_mode="rgb_array"``)."""
+        return self._backend.render(index)
+
     def close(self) -> None:
         """Release the envs' resources."""
+        self._backend.close()
+
+    def _to_unit(self, env_actions: list[np.ndarray]) -> list[np.ndarray]:
+        return [((a - low) / half - 1.0).astype(np.float32)
+                for a, low, half in zip(env_actions, self.action_lows, self._half_ranges)]
 
     def _training_rewards(self, rewards: np.ndarray) -> np.ndarray:
         if self.reward_mode == "sum":
-            return np.repeat(rewards.sum(axis=1, keepdims=True), self.n_agents, axis=1).astype(np.float32)
+            return np.repeat(rewards.sum(axis=1, keepdims=True), self.num_agents, axis=1).astype(np.float32)
         return np.asarray(rewards, dtype=np.float32)
 
     def _team_return(self, agent_returns: np.ndarray) -> np.ndarray:
@@ -154,102 +261,99 @@ class MultiAgentVecEnv:
         return agent_returns.sum(axis=1)
 
     def _check_actions(self, actions: list[np.ndarray]) -> None:
-        if len(actions) != self.n_agents:
+        if len(actions) != self.num_agents:
             raise ValueError(f"expected one action array per agent ({self.agents}), got {len(actions)}")
-        for agent, action, size, low, high in zip(
-            self.agents, actions, self.action_sizes, self.action_lows, self.action_highs
-        ):
+        for agent, action, size in zip(self.agents, actions, self.action_sizes):
             expected = (self.num_envs, size)
             if np.shape(action) != expected:
-                raise ValueError(
-                    f"action for agent {agent!r} has shape {np.shape(action)}, expected {expected}"
-                )
+                raise ValueError(f"action for agent {agent!r} has shape {np.shape(action)}, expected {expected}")
             # one pass each way: NaN fails both comparisons, so it lands in the error branch too
-            if not (np.all(action >= low) and np.all(action <= high)):
+            if not (np.all(action >= -1.0) and np.all(action <= 1.0)):
                 if not np.all(np.isfinite(action)):
                     raise ValueError(f"action for agent {agent!r} contains NaN or infinity: {action}")
                 raise ValueError(
-                    f"action for agent {agent!r} is outside the action space [{low.min()}, {high.max()}]: "
-                    f"min {np.min(action)}, max {np.max(action)}"
+                    f"action for agent {agent!r} is outside [-1, 1] (the env layer rescales [-1, 1] to the "
+                    f"env's bounds): min {np.min(action)}, max {np.max(action)}"
                 )
 
-    def _reset_all(self, seed: int | None) -> list[np.ndarray]:
-        raise NotImplementedError
 
-    def _step_all(self, actions):
-        raise NotImplementedError
-
-
-class BatchedMPEVecEnv(MultiAgentVecEnv):
+class BatchedMPEBackend:
     """mpe2's dynamics for all copies at once in numpy (``cleanrl_marl.batched_mpe``).
 
     Tested equal to mpe2's own env step by step (tests/test_batched_mpe.py); far faster.
     """
 
-    def __init__(self, env_id: str, num_envs: int, max_cycles: int, reward_mode: str) -> None:
+    def __init__(self, task: str, num_envs: int, max_cycles: int, task_kwargs: Mapping[str, Any]) -> None:
         from cleanrl_marl.batched_mpe import make_batched_mpe
 
-        self._batch = make_batched_mpe(env_id, num_envs=num_envs, max_cycles=max_cycles)
-        super().__init__(
-            env_id,
-            self._batch.agents,
-            num_envs,
-            self._batch.observation_sizes,
-            self._batch.action_low,
-            self._batch.action_high,
-            reward_mode,
-        )
+        self.batch = make_batched_mpe(task, num_envs=num_envs, max_cycles=max_cycles, **task_kwargs)
+        self.agents = self.batch.agents
+        self.observation_sizes = self.batch.observation_sizes
+        self.action_lows, self.action_highs = self.batch.action_lows, self.batch.action_highs
+        self.observation_layouts = [None] * len(self.agents)
 
-    def _reset_all(self, seed: int | None) -> list[np.ndarray]:
-        return self._batch.reset(seed=seed)
+    def reset(self, seed: int | None) -> list[np.ndarray]:
+        return self.batch.reset(seed=seed)
 
-    def _step_all(self, actions):
-        observations, rewards, truncated = self._batch.step(actions)
-        truncations = np.repeat(truncated[:, None], self.n_agents, axis=1)
+    def step(self, actions: list[np.ndarray]):
+        observations, rewards, truncated = self.batch.step(actions)
+        truncations = np.repeat(truncated[:, None], len(self.agents), axis=1)
         terminations = np.zeros_like(truncations)
-        final_observations = observations
+        real_next = observations
         if truncated.any():
-            final_observations = [obs.copy() for obs in observations]
-            self._batch.reset_envs(truncated)
-            observations = self._batch.observations()
-        return observations, rewards, terminations, truncations, final_observations
+            real_next = [obs.copy() for obs in observations]
+            self.batch.reset_envs(truncated)
+            observations = self.batch.observations()
+        return observations, rewards, terminations, truncations, real_next, actions, {}
+
+    def render(self, index: int) -> Any:
+        raise ValueError("the batched MPE backend draws nothing: make the env with mpe_backend='mpe2' to render")
+
+    def close(self) -> None:
+        pass
 
 
-class PettingZooVecEnv(MultiAgentVecEnv):
+class PettingZooBackend:
     """``num_envs`` copies of any PettingZoo ParallelEnv, stepped one after another in this process.
 
     Agents absent from ``env.agents`` (dead) get zero observations, zero reward and
     ``termination=True`` until the episode ends. (SuperSuit's ``black_death_v3`` does not fit:
-    it reports no agent's termination until the whole env is done, see docs/envs.md.)
+    it reports no agent's termination until the whole env is done, see docs/envs.md.) With
+    ``action_mask`` (a function of an action and ``infos[agent]["action_mask"]``), actions are
+    masked here, so the executed ones are known and returned.
     """
 
-    def __init__(self, env_id: str, env_fns: list[Callable[[], Any]], reward_mode: str) -> None:
+    def __init__(self, env_id: str, env_fns: list[Callable[[], Any]],
+                 action_mask: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> None:
         self._envs = [env_fn() for env_fn in env_fns]
         first = self._envs[0]
-        agents = list(first.possible_agents)
-        spaces = [first.action_space(agent) for agent in agents]
-        for agent, space in zip(agents, spaces):
+        self.agents = list(first.possible_agents)
+        spaces = [first.action_space(agent) for agent in self.agents]
+        for agent, space in zip(self.agents, spaces):
             if not hasattr(space, "low") or len(space.shape) != 1:
                 raise ValueError(
                     f"env {env_id!r}: agent {agent!r} has action space {space}; "
                     "these algorithms need a 1-D continuous Box"
                 )
-        observation_sizes = [int(np.prod(first.observation_space(agent).shape)) for agent in agents]
-        super().__init__(
-            env_id,
-            agents,
-            len(env_fns),
-            observation_sizes,
-            [space.low for space in spaces],
-            [space.high for space in spaces],
-            reward_mode,
-        )
+        self.observation_sizes = [int(np.prod(first.observation_space(agent).shape)) for agent in self.agents]
+        self.action_lows = [space.low for space in spaces]
+        self.action_highs = [space.high for space in spaces]
+        self.observation_layouts = [getattr(first, "observation_layout", None)] * len(self.agents)
+        self._action_mask = action_mask
+        self._masks: list[dict[str, np.ndarray]] = [{} for _ in self._envs]
 
-    def _reset_all(self, seed: int | None) -> list[np.ndarray]:
-        per_env = [
-            env.reset(seed=None if seed is None else seed + k)[0] for k, env in enumerate(self._envs)
-        ]
+    def reset(self, seed: int | None) -> list[np.ndarray]:
+        per_env = [self._reset_copy(k, None if seed is None else seed + k) for k in range(len(self._envs))]
         return self._stack(per_env)
+
+    def _reset_copy(self, k: int, seed: int | None) -> dict[str, np.ndarray]:
+        obs, infos = self._envs[k].reset(seed=seed)
+        self._remember_masks(k, infos)
+        return self._complete(obs)
+
+    def _remember_masks(self, k: int, infos: Mapping[str, Any]) -> None:
+        if self._action_mask is not None:
+            self._masks[k] = {agent: info["action_mask"] for agent, info in infos.items() if "action_mask" in info}
 
     def _stack(self, per_env: list[dict[str, np.ndarray]]) -> list[np.ndarray]:
         return [
@@ -257,122 +361,115 @@ class PettingZooVecEnv(MultiAgentVecEnv):
             for agent in self.agents
         ]
 
-    def _step_all(self, actions):
-        n, m = self.num_envs, self.n_agents
+    def step(self, actions: list[np.ndarray]):
+        n, m = len(self._envs), len(self.agents)
         rewards = np.zeros((n, m), dtype=np.float32)
         terminations = np.zeros((n, m), dtype=bool)
         truncations = np.zeros((n, m), dtype=bool)
-        final_obs_dicts, first_obs_of_reset = [], {}
+        executed = [a.copy() for a in actions] if self._action_mask is not None else actions
+        real_next_dicts, first_obs_of_reset, outcomes = [], {}, {}
         for k, env in enumerate(self._envs):
             live = env.agents
-            step_actions = {agent: actions[j][k] for j, agent in enumerate(self.agents) if agent in live}
-            obs, rew, term, trunc, _ = env.step(step_actions)
+            step_actions = {}
+            for j, agent in enumerate(self.agents):
+                if agent in live:
+                    if self._action_mask is not None and agent in self._masks[k]:
+                        executed[j][k] = self._action_mask(actions[j][k], self._masks[k][agent])
+                    step_actions[agent] = executed[j][k]
+            obs, rew, term, trunc, infos = env.step(step_actions)
+            self._remember_masks(k, infos)
             for j, agent in enumerate(self.agents):
                 rewards[k, j] = rew.get(agent, 0.0)
                 terminations[k, j] = term.get(agent, agent not in live)
                 truncations[k, j] = trunc.get(agent, False)
-            final_obs_dicts.append(self._complete(obs))
+            real_next_dicts.append(self._complete(obs))
             if not env.agents or np.all(terminations[k] | truncations[k]):
-                first_obs_of_reset[k] = self._complete(env.reset()[0])
-        final_observations = self._stack(final_obs_dicts)
-        if not first_obs_of_reset:  # nothing ended: the next observations are the final ones
-            return final_observations, rewards, terminations, truncations, final_observations
-        observations = [obs.copy() for obs in final_observations]
+                outcomes[k] = next((info["outcome"] for info in infos.values() if "outcome" in info), None)
+                first_obs_of_reset[k] = self._reset_copy(k, None)
+        real_next = self._stack(real_next_dicts)
+        if not first_obs_of_reset:  # nothing ended: the next observations are the real ones
+            return real_next, rewards, terminations, truncations, real_next, executed, outcomes
+        observations = [obs.copy() for obs in real_next]
         for k, obs in first_obs_of_reset.items():
             for j, agent in enumerate(self.agents):
                 observations[j][k] = np.asarray(obs[agent], dtype=np.float32).reshape(-1)
-        return observations, rewards, terminations, truncations, final_observations
+        return observations, rewards, terminations, truncations, real_next, executed, outcomes
 
-    def _complete(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def _complete(self, obs: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Zero observations for agents missing from an observation dict."""
         return {
             agent: obs[agent] if agent in obs else np.zeros(size, dtype=np.float32)
             for agent, size in zip(self.agents, self.observation_sizes)
         }
 
+    def render(self, index: int) -> Any:
+        return self._envs[index].render()
+
     def close(self) -> None:
         for env in self._envs:
             env.close()
 
 
-def env_defaults(args_class: type, argv: list[str] | None = None):
-    """The script's ``Args`` with the defaults of the env that ``--env`` names in ``argv``.
-
-    Used as ``tyro.cli(Args, default=env_defaults(Args))``: ``--env tank_scoring`` then starts
-    from the paper's tank settings (``ENV_DEFAULTS``), and ``--env tank_scoring --help`` shows them.
-    Flags given on the command line still win.
-    """
-    argv = sys.argv[1:] if argv is None else argv
-    env_id = None
-    for i, token in enumerate(argv):
-        if token == "--env" and i + 1 < len(argv):
-            env_id = argv[i + 1]
-        elif token.startswith("--env="):
-            env_id = token.split("=", 1)[1]
-    return args_class(**ENV_DEFAULTS.get(env_id, {}))
-
-
-def _import_task(module_path: str, env_id: str):
+def _import(path: str, env_id: str) -> Any:
+    """``package.module`` or ``package.module:attribute``, with an error naming the env id."""
+    module_path, _, attribute = path.partition(":")
     try:
-        return importlib.import_module(module_path)
+        module = importlib.import_module(module_path)
     except ImportError as error:
         raise ValueError(f"env {env_id!r} needs module {module_path!r}, which failed to import: {error}") from error
+    if attribute:
+        return getattr(module, attribute)
+    if not hasattr(module, "parallel_env"):
+        raise ValueError(f"env module {module_path!r} (env {env_id!r}) has no parallel_env()")
+    return module
 
 
 def make_env(
     env_id: str,
     num_envs: int = 1,
-    seed: int | None = None,
+    *,
     reward_mode: str | None = None,
     mpe_backend: str = "batched",
     max_cycles: int | None = None,
+    scenario: str | None = None,
+    action_mask: bool = True,
     **env_kwargs: Any,
-) -> MultiAgentVecEnv:
-    """Make ``num_envs`` copies of the task ``env_id``, reset with ``seed``.
+) -> VecEnv:
+    """Make ``num_envs`` copies of the task ``env_id`` (not yet reset: call ``reset(seed)``).
 
     Args:
-        env_id: one of :data:`ENV_IDS`, or a module path such as ``"mpe2.simple_push_v3"`` whose
+        env_id: a key of :data:`REGISTRY`, or a module path such as ``"mpe2.simple_push_v3"`` whose
             ``parallel_env(**env_kwargs)`` makes a PettingZoo ParallelEnv with 1-D Box actions.
         num_envs: copies stepped together (>= 1).
-        seed: reset seed; copy k gets ``seed + k``.
         reward_mode: "sum", "shared" or "individual" (see :data:`REWARD_MODES`); default per env id.
-        mpe_backend: for the MPE ids, "batched" (numpy, all copies at once, tested equal to mpe2)
-            or "mpe2" (mpe2's own PettingZoo env).
-        max_cycles: episode length; ``None`` keeps the task's own (25 for the MPE tasks, the
-            scenario's for tank).
-        env_kwargs: passed to the task's ``parallel_env``.
+        mpe_backend: for ids with a batched backend, "batched" (numpy, all copies at once, tested
+            equal to mpe2) or "mpe2" (mpe2's own PettingZoo env); other ids ignore it.
+        max_cycles: episode length; ``None`` keeps the spec's (25 for the MPE tasks) or the env's own.
+        scenario: a scenario workbook, for ids that take one (tank).
+        action_mask: for ids with an action mask (tank), apply it (the paper's mask); actions the
+            mask changed come back in ``infos["executed_actions"]``.
+        env_kwargs: passed to the task's ``parallel_env`` (or to the batched task).
     """
+    spec = env_spec(env_id)
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     if max_cycles is not None and max_cycles < 1:
         raise ValueError(f"max_cycles must be >= 1, got {max_cycles}")
-    reward_mode = reward_mode or DEFAULT_REWARD_MODE.get(env_id, "individual")
-    if env_id in MPE_TASKS:
-        if mpe_backend not in MPE_BACKENDS:
-            raise ValueError(f"mpe_backend must be one of {MPE_BACKENDS}, got {mpe_backend!r}")
-        max_cycles = max_cycles or 25
-        if mpe_backend == "batched" and not env_kwargs:
-            envs: MultiAgentVecEnv = BatchedMPEVecEnv(env_id, num_envs, max_cycles, reward_mode)
-        else:
-            module_path, defaults = MPE_TASKS[env_id]
-            module = _import_task(module_path, env_id)
-            kwargs = {**defaults, "continuous_actions": True, "max_cycles": max_cycles, **env_kwargs}
-            envs = PettingZooVecEnv(
-                env_id, [lambda: module.parallel_env(**kwargs) for _ in range(num_envs)], reward_mode
-            )
-    elif env_id in TANK_TASKS or "." in env_id:
-        module = _import_task(TANK_TASKS.get(env_id, env_id), env_id)
-        if not hasattr(module, "parallel_env"):
-            raise ValueError(f"env module {env_id!r} has no parallel_env()")
-        if max_cycles is not None:
-            env_kwargs["max_cycles"] = max_cycles
-        envs = PettingZooVecEnv(
-            env_id, [lambda: module.parallel_env(**env_kwargs) for _ in range(num_envs)], reward_mode
-        )
+    if mpe_backend not in MPE_BACKENDS:
+        raise ValueError(f"mpe_backend must be one of {MPE_BACKENDS}, got {mpe_backend!r}")
+    if scenario is not None:
+        if not spec.scenario_files:
+            raise ValueError(f"env {env_id!r} takes no scenario workbook (--scenario is for the tank ids)")
+        env_kwargs["scenario"] = scenario
+    max_cycles = max_cycles or spec.max_cycles
+    if spec.batched and mpe_backend == "batched":
+        task_kwargs = {k: v for k, v in {**spec.kwargs, **env_kwargs}.items() if k != "continuous_actions"}
+        backend: Backend = BatchedMPEBackend(spec.batched, num_envs, max_cycles, task_kwargs)
     else:
-        raise ValueError(
-            f"unknown env id {env_id!r}: use one of {', '.join(ENV_IDS)} "
-            "or a PettingZoo module path such as 'mpe2.simple_push_v3'"
-        )
-    envs.reset(seed=seed)
-    return envs
+        module = _import(spec.module, env_id)
+        kwargs = {**spec.kwargs, **env_kwargs}
+        if max_cycles is not None:
+            kwargs["max_cycles"] = max_cycles
+        mask = _import(spec.action_mask, env_id) if spec.action_mask and action_mask else None
+        backend = PettingZooBackend(env_id, [lambda: module.parallel_env(**kwargs)] * num_envs, mask)
+    return VecEnv(backend, num_envs, reward_mode or spec.reward_mode)

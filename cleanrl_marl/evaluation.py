@@ -1,90 +1,211 @@
-"""Load a checkpoint written by ``--save-model`` and evaluate its deterministic policy.
+"""Roll out a deterministic policy, and save / load checkpoints without running foreign code.
 
     python -m cleanrl_marl.evaluation runs/simple_spread__matd3__1__1700000000/matd3.cleanrl_model --episodes 20
 
-A checkpoint is a ``torch.save`` dict with the keys ``algorithm`` (the script's name), ``args``
-(the run's arguments), ``agents``, ``observation_sizes``, ``action_sizes``, ``actors`` (one
-state dict per agent, in ``agents`` order) and the critics' state dicts (``qf1``, ``qf2`` or
-``qf`` for MADDPG).
+The algorithm scripts use :func:`rollout` for their evaluations and :func:`save_checkpoint` for
+``--save-model``; everything that reads a checkpoint (this module's CLI, the tank play tool,
+the Q-bias tool) uses :func:`load_checkpoint`. No library module imports a script.
+
+A checkpoint is a ``torch.save`` of plain values only, loaded with ``torch.load(weights_only=True)``:
+
+- ``format``, ``algorithm``, ``args`` (the run's arguments), ``agents``, ``observation_sizes``,
+  ``action_sizes``;
+- ``state_dicts``: the script's networks by name (``actors`` is a list, one per agent), to resume
+  or inspect training;
+- ``actor_programs``: one ``torch.export`` program per agent (bytes) mapping a batch of the
+  agent's observations to actions in [-1, 1], and ``critic_1_program``: every agent's first
+  critic, ``(joint_obs (B, J), joint_actions (n_agents, B, A)) -> (n_agents, B)``. Programs are
+  graphs of tensor operations, not pickled code, so a shared checkpoint runs nothing but them,
+  and a script whose networks were edited still loads.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import copy
+import io
+import pickle
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
 
-from cleanrl_marl.envs import make_env
+from cleanrl_marl.envs import EpisodeStats, VecEnv, make_env
 
-ALGORITHMS = ("maddpg", "matd3", "m2atd3", "mastd3")
-REQUIRED_KEYS = ("algorithm", "args", "agents", "observation_sizes", "action_sizes", "actors")
-
-
-def load_checkpoint(path: str | Path, device: str = "cpu") -> tuple[dict, list[torch.nn.Module]]:
-    """Read a checkpoint and rebuild its actors (in eval mode) with the script's own ``Actor`` class."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    checkpoint = torch.load(path, map_location=device, weights_only=False)
-    missing = [key for key in REQUIRED_KEYS if key not in checkpoint]
-    if missing:
-        raise ValueError(f"{path} is not a cleanrl-marl checkpoint: missing keys {missing}")
-    if checkpoint["algorithm"] not in ALGORITHMS:
-        raise ValueError(f"{path}: unknown algorithm {checkpoint['algorithm']!r}, expected one of {ALGORITHMS}")
-    script = importlib.import_module(f"cleanrl_marl.{checkpoint['algorithm']}")
-    hidden_dim = checkpoint["args"]["hidden_dim"]
-    actors = []
-    for obs_size, action_size, state in zip(
-        checkpoint["observation_sizes"], checkpoint["action_sizes"], checkpoint["actors"]
-    ):
-        actor = script.Actor(obs_size, action_size, hidden_dim).to(device)
-        actor.load_state_dict(state)
-        actors.append(actor.eval())
-    return checkpoint, actors
+CHECKPOINT_FORMAT = 1
+REQUIRED_KEYS = ("format", "algorithm", "args", "agents", "observation_sizes", "action_sizes",
+                 "state_dicts", "actor_programs", "critic_1_program")
+Policy = Callable[[list[np.ndarray]], list[np.ndarray]]
+"""Per-agent observation arrays (num_envs, obs_i) -> per-agent actions (num_envs, act_i) in [-1, 1]."""
 
 
-def policy_from_actors(actors: list[torch.nn.Module], action_lows, action_highs) -> Callable:
-    """A callable mapping per-agent observation arrays (num_envs, obs_i) to env-scaled actions."""
+def policy_from_actors(actors: Sequence[Callable], device: str | torch.device = "cpu") -> Policy:
+    """The deterministic joint policy of per-agent actors (modules or loaded programs)."""
 
     def policy(observations: list[np.ndarray]) -> list[np.ndarray]:
         with torch.no_grad():
-            actions = [actor(torch.as_tensor(obs, dtype=torch.float32)).numpy() for actor, obs in zip(actors, observations)]
-        return [low + (a + 1.0) * 0.5 * (high - low) for a, low, high in zip(actions, action_lows, action_highs)]
+            return [actor(torch.as_tensor(obs, dtype=torch.float32, device=device)).cpu().numpy()
+                    for actor, obs in zip(actors, observations)]
 
     return policy
 
 
-def evaluate_checkpoint(
-    path: str | Path, eval_episodes: int = 10, seed: int = 0, env_id: str | None = None
-) -> list[float]:
-    """Run the checkpoint's deterministic policy for ``eval_episodes`` episodes; returns the team returns."""
+def rollout(policy: Policy, envs: VecEnv, seed: int | None = None,
+            on_step: Callable[[VecEnv], None] | None = None) -> EpisodeStats:
+    """One episode in every copy of ``envs`` under ``policy``, reset with ``seed``.
+
+    Returns the statistics of each copy's first episode (copies whose episode ends early wait
+    for the others; their later episodes are not counted, so short episodes are not favoured).
+    ``on_step(envs)`` runs after the reset and after every step (e.g. to grab video frames).
+    """
+    obs = envs.reset(seed=seed)
+    finished = np.zeros(envs.num_envs, dtype=bool)
+    rows: dict[int, tuple] = {}
+    if on_step is not None:
+        on_step(envs)
+    while not finished.all():
+        obs, _, terminations, truncations, infos = envs.step(policy(obs))
+        if on_step is not None:
+            on_step(envs)
+        if "episodes" in infos:
+            episodes = infos["episodes"]
+            ended = np.flatnonzero(np.all(terminations | truncations, axis=1))
+            for row, k in enumerate(ended):
+                if not finished[k]:
+                    rows[k] = (episodes.team_return[row], episodes.agent_returns[row], episodes.length[row],
+                               episodes.outcomes[row])
+            finished[ended] = True
+    team_return, agent_returns, length, outcomes = zip(*(rows[k] for k in range(envs.num_envs)))
+    return EpisodeStats(np.array(team_return), np.stack(agent_returns), np.array(length), list(outcomes))
+
+
+def save_video(frames: Sequence[np.ndarray], path: str | Path, writer: Any = None, tag: str = "eval/video",
+               global_step: int = 0, fps: int = 8) -> None:
+    """Write RGB frames (H, W, 3) as an animated GIF at ``path``; with a TensorBoard ``writer``, log it
+    under ``tag`` too (TensorBoard's Images tab plays GIFs)."""
+    from PIL import Image
+    from tensorboard.compat.proto.summary_pb2 import Summary
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images = [Image.fromarray(np.asarray(frame, dtype=np.uint8)) for frame in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    if writer is not None:
+        height, width = images[0].height, images[0].width
+        image = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=path.read_bytes())
+        # what SummaryWriter.add_video writes, without its moviepy dependency
+        writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), global_step)
+
+
+def _exported(module: torch.nn.Module, example_inputs: tuple, batch_dims: Sequence[int]) -> bytes:
+    """``module`` as a ``torch.export`` program with a dynamic batch size, serialised to bytes."""
+    module = copy.deepcopy(module).cpu().eval()
+    example_inputs = tuple(x.cpu() for x in example_inputs)
+    batch = torch.export.Dim("batch", min=1, max=1 << 24)
+    dynamic = tuple({dim: batch} for dim in batch_dims)
+    program = torch.export.export(module, example_inputs, dynamic_shapes=dynamic)
+    buffer = io.BytesIO()
+    torch.export.save(program, buffer)
+    return buffer.getvalue()
+
+
+def save_checkpoint(path: str | Path, algorithm: str, args: Any, envs: VecEnv, actors: Sequence[torch.nn.Module],
+                    critic_1: torch.nn.Module, state_dicts: dict[str, Any]) -> None:
+    """Write a checkpoint (see the module docstring). ``args`` is the script's ``Args``."""
+    example_batch = 4  # any size above 1: a size-1 example would be specialised by the export
+    actor_programs = [
+        _exported(actor, (torch.zeros(example_batch, size),), [0]) for actor, size in zip(actors, envs.observation_sizes)
+    ]
+    critic_inputs = (torch.zeros(example_batch, sum(envs.observation_sizes)),
+                     torch.zeros(envs.num_agents, example_batch, sum(envs.action_sizes)))
+    torch.save({
+        "format": CHECKPOINT_FORMAT, "algorithm": algorithm, "args": dict(vars(args)), "agents": list(envs.agents),
+        "observation_sizes": list(envs.observation_sizes), "action_sizes": list(envs.action_sizes),
+        "state_dicts": {name: _to_cpu(value) for name, value in state_dicts.items()},
+        "actor_programs": actor_programs, "critic_1_program": _exported(critic_1, critic_inputs, [0, 1]),
+    }, path)
+
+
+def _to_cpu(value: Any) -> Any:
+    if isinstance(value, torch.Tensor):
+        return value.cpu()
+    if isinstance(value, dict):
+        return {key: _to_cpu(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_to_cpu(item) for item in value]
+    return value
+
+
+@dataclass
+class Checkpoint:
+    """A loaded checkpoint: its plain values, the actors and every agent's first critic (on CPU)."""
+
+    info: dict[str, Any]
+    actors: list[Callable[[torch.Tensor], torch.Tensor]]
+    critic_1: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+
+    @property
+    def args(self) -> dict[str, Any]:
+        return self.info["args"]
+
+    @property
+    def agents(self) -> list[str]:
+        return list(self.info["agents"])
+
+    def policy(self) -> Policy:
+        return policy_from_actors(self.actors)
+
+
+def load_checkpoint(path: str | Path) -> Checkpoint:
+    """Read a checkpoint written by ``--save-model``; refuse files that carry pickled objects."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        info = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        raise ValueError(
+            f"{path}: refused: the file holds pickled Python objects, not only plain values and tensors, so "
+            f"loading it could run code it carries. cleanrl-marl checkpoints never do; this one was not written "
+            f"by --save-model (or by an older version). Details: {str(error).splitlines()[-1]}"
+        ) from None
+    if not isinstance(info, dict) or any(key not in info for key in REQUIRED_KEYS):
+        missing = [key for key in REQUIRED_KEYS if not isinstance(info, dict) or key not in info]
+        raise ValueError(f"{path} is not a cleanrl-marl checkpoint: missing keys {missing}")
+    if info["format"] != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path}: checkpoint format {info['format']!r}, this version reads {CHECKPOINT_FORMAT}")
+
+    def program(data: bytes):
+        return torch.export.load(io.BytesIO(data)).module()
+
+    return Checkpoint(info, [program(data) for data in info["actor_programs"]], program(info["critic_1_program"]))
+
+
+def make_eval_env(checkpoint: Checkpoint, num_envs: int, env_id: str | None = None, **env_kwargs: Any) -> VecEnv:
+    """Envs like the checkpoint's training envs (id, reward mode, episode length, scenario, mask)."""
+    run_args = checkpoint.args
+    options = {"reward_mode": run_args.get("reward_mode"), "mpe_backend": run_args.get("mpe_backend", "batched"),
+               "max_cycles": run_args.get("max_cycles"), "scenario": run_args.get("scenario"),
+               "action_mask": run_args.get("action_mask", True)}
+    envs = make_env(env_id or run_args["env"], num_envs, **{**options, **env_kwargs})
+    if envs.agents != checkpoint.agents:
+        raise ValueError(f"checkpoint agents {checkpoint.agents} do not match the env's agents {envs.agents}")
+    return envs
+
+
+def evaluate_checkpoint(path: str | Path, eval_episodes: int = 10, seed: int = 0,
+                        env_id: str | None = None) -> EpisodeStats:
+    """Run the checkpoint's deterministic policy for ``eval_episodes`` episodes (one per env copy)."""
     if eval_episodes <= 0:
         raise ValueError(f"eval_episodes must be positive, got {eval_episodes}")
-    checkpoint, actors = load_checkpoint(path)
-    run_args = checkpoint["args"]
-    envs = make_env(
-        env_id or run_args["env"],
-        num_envs=eval_episodes,
-        seed=seed,
-        reward_mode=run_args.get("reward_mode"),
-        mpe_backend=run_args.get("mpe_backend", "batched"),
-        max_cycles=run_args.get("max_cycles"),
-    )
-    if envs.agents != list(checkpoint["agents"]):
-        raise ValueError(f"checkpoint agents {checkpoint['agents']} do not match the env's agents {envs.agents}")
-    policy = policy_from_actors(actors, envs.action_lows, envs.action_highs)
-    returns: list[float] = []
-    obs = envs.reset(seed=seed)
-    while len(returns) < eval_episodes:
-        obs, _, _, _, infos = envs.step(policy(obs))
-        if "episodes" in infos:
-            returns.extend(infos["episodes"].team_return.tolist())
-    envs.close()
-    return returns[:eval_episodes]
+    checkpoint = load_checkpoint(path)
+    envs = make_eval_env(checkpoint, eval_episodes, env_id)
+    try:
+        return rollout(checkpoint.policy(), envs, seed=seed)
+    finally:
+        envs.close()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -93,7 +214,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=10, help="number of evaluation episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the evaluation envs")
     args = parser.parse_args(argv)
-    returns = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed)
+    returns = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed).team_return
     print(f"{len(returns)} episodes: mean team return {np.mean(returns):.2f} +- {np.std(returns):.2f} (std)")
 
 

@@ -2,6 +2,7 @@
 """MASTD3: MATD3 whose target is a softmax over agent i's own candidate actions, scored by the max of its twin critics (paper Eq. 19-20)."""
 import os
 import random
+import sys
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -14,7 +15,8 @@ import torch.nn.functional as F
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
-from cleanrl_marl.envs import env_defaults, make_env
+from cleanrl_marl.envs import make_env, train_defaults
+from cleanrl_marl.evaluation import policy_from_actors, rollout, save_checkpoint, save_video
 
 
 @dataclass
@@ -31,6 +33,8 @@ class Args:
     """if toggled, cuda will be enabled (if available)"""
     save_model: bool = False
     """whether to save the model (actors, critics, args) into the `runs/{run_name}` folder"""
+    capture_video: bool = False
+    """whether to save one evaluation episode as a GIF at every evaluation (`runs/{run_name}/videos`, and TensorBoard)"""
     log_interval: int = 25_000
     """env steps between the one-line progress summaries on the terminal"""
 
@@ -43,6 +47,10 @@ class Args:
     """`sum` (team reward), `shared` or `individual`; default per env (docs/envs.md)"""
     max_cycles: Optional[int] = None
     """episode length; default: the env's own (25 for the MPE tasks, the scenario's for tank)"""
+    scenario: Optional[str] = None
+    """tank ids: a scenario workbook (.xlsx) to train on instead of the shipped map (docs/tank.md)"""
+    action_mask: bool = True
+    """tank ids: apply the paper's action mask (no move into walls); the buffer stores the executed action"""
     total_timesteps: int = 1_500_000
     """total env steps of the experiment, summed over the env copies (60,000 episodes of 25 steps)"""
     num_envs: int = 8
@@ -60,7 +68,9 @@ class Args:
     batch_size: int = 1024
     """the batch size of samples from the replay memory"""
     hidden_dim: int = 64
-    """the width of the two hidden layers of every actor and critic"""
+    """the width of the two hidden layers of every actor and critic (the heads, on tank)"""
+    encoder_width: int = 64
+    """tank ids: the width of the encoder's unit-feature MLP (2 layers) and of its image CNN's output"""
     max_grad_norm: float = 0.5
     """the gradient norm clip of each agent's actor and critics"""
     exploration_noise: float = 0.1
@@ -85,17 +95,55 @@ class Args:
     """the number of episodes of each evaluation"""
 
 
+class Encoder(nn.Module):
+    """The paper's tank encoder (Fig. 11): unit features through a 2-layer MLP, the image through a small CNN.
+
+    `n_features` and `image_shape` come from the env's `observation_layout`: an observation is the
+    unit features, then the flattened (channels, height, width) binary image.
+    """
+
+    def __init__(self, n_features: int, image_shape, width: int):
+        super().__init__()
+        self.n_features, self.image_shape = n_features, tuple(image_shape)
+        self.units = nn.Sequential(nn.Linear(n_features, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
+        channels, height, _ = self.image_shape
+        cnn_side = ((height - 4) // 3 + 1 - 3) // 2 + 1  # 25 -> 8 -> 3
+        self.image = nn.Sequential(
+            nn.Conv2d(channels, 16, kernel_size=4, stride=3), nn.ReLU(),
+            nn.Conv2d(16, 32, kernel_size=3, stride=2), nn.ReLU(),
+            nn.Flatten(), nn.Linear(32 * cnn_side * cnn_side, width), nn.ReLU(),
+        )
+        self.output_size = 2 * width
+
+    def forward(self, obs):
+        units = obs[:, : self.n_features]
+        # the image part as a (B, C, H, W) view, not a copy (each row's image is contiguous): 2x faster
+        channels, height, width = self.image_shape
+        image = obs.as_strided((obs.shape[0], channels, height, width), (obs.stride(0), height * width, width, 1),
+                               obs.storage_offset() + self.n_features)
+        return torch.cat([self.units(units), self.image(image)], 1)
+
+
+def make_encoder(obs_size: int, layout, width: int):
+    """(encoder, its output size): the tank encoder where the env has an observation layout, else the identity."""
+    if layout is None:  # MPE: flat vectors straight into the MLPs
+        return nn.Identity(), obs_size
+    encoder = Encoder(layout.n_features, layout.image_shape, width)
+    return encoder, encoder.output_size
+
+
 class Actor(nn.Module):
     """One agent's deterministic policy: its own observation -> action in [-1, 1]."""
 
-    def __init__(self, obs_size: int, action_size: int, hidden_dim: int):
+    def __init__(self, obs_size: int, action_size: int, hidden_dim: int, layout=None, encoder_width: int = 64):
         super().__init__()
-        self.fc1 = nn.Linear(obs_size, hidden_dim)
+        self.encoder, features = make_encoder(obs_size, layout, encoder_width)
+        self.fc1 = nn.Linear(features, hidden_dim)
         self.fc2 = nn.Linear(hidden_dim, hidden_dim)
         self.fc_mu = nn.Linear(hidden_dim, action_size)
 
     def forward(self, x):
-        x = F.relu(self.fc1(x))
+        x = F.relu(self.fc1(self.encoder(x)))
         x = F.relu(self.fc2(x))
         return torch.tanh(self.fc_mu(x))
 
@@ -116,71 +164,148 @@ class AgentsLinear(nn.Module):
 class Critics(nn.Module):
     """Every agent's centralised Q-network, one per agent, evaluated in one batched pass.
 
-    Input: all agents' observations and actions, (n_agents, B, joint_obs + joint_action), where
-    row i is what agent i's critic is asked about. Output: (n_agents, B) Q-values.
+    Input: the joint observation (B, joint_obs) and, per agent, the joint action its critic is
+    asked about (n_agents, B, joint_action). Output: (n_agents, B) Q-values. On tank one encoder
+    encodes each tank's observation once per batch, shared by all agents' critics of this set
+    (docs/matd3.md#tank); the heads see every tank's encoding and every tank's action.
     """
 
-    def __init__(self, n_agents: int, joint_obs_size: int, joint_action_size: int, hidden_dim: int):
+    def __init__(self, n_agents: int, observation_sizes, joint_action_size: int, hidden_dim: int, layout=None,
+                 encoder_width: int = 64):
         super().__init__()
-        self.joint_obs_size = joint_obs_size
-        self.fc1 = AgentsLinear(n_agents, joint_obs_size + joint_action_size, hidden_dim)
+        self.n_agents = n_agents
+        self.encoder, features = make_encoder(observation_sizes[0], layout, encoder_width)
+        joint_features = sum(observation_sizes) if layout is None else n_agents * features
+        self.fc1 = AgentsLinear(n_agents, joint_features + joint_action_size, hidden_dim)
         self.fc2 = AgentsLinear(n_agents, hidden_dim, hidden_dim)
         self.fc3 = AgentsLinear(n_agents, hidden_dim, 1)
 
-    def forward(self, joint_obs, joint_actions):
-        x = torch.cat([joint_obs, joint_actions], -1)
+    def encode(self, joint_obs):
+        """(B, joint_obs) -> (B, joint_features): every agent's observation through the encoder."""
+        if isinstance(self.encoder, nn.Identity):
+            return joint_obs
+        batch_size = joint_obs.shape[0]  # tank observations all have one size: one row per tank
+        return self.encoder(joint_obs.reshape(batch_size * self.n_agents, -1)).reshape(batch_size, -1)
+
+    def heads(self, joint_features, joint_actions):
+        x = torch.cat([joint_features.expand(self.n_agents, -1, -1), joint_actions], -1)
         x = F.relu(self.fc1(x))
         x = F.relu(self.fc2(x))
         return self.fc3(x).squeeze(-1)
 
-    def candidates_forward(self, joint_obs, candidates):
-        """Q-values of K candidate joint actions per state: (n, B, obs), (n, B, K, act) -> (n, B, K).
+    def forward(self, joint_obs, joint_actions):
+        return self.heads(self.encode(joint_obs), joint_actions)
 
-        Same result as `forward` on each state repeated K times, but faster: the first layer's
-        observation part is computed once per state (it does not depend on the candidate), and
-        each agent gets one large matmul per layer (about 2x faster than `baddbmm` at B * K rows).
+    def candidates_forward(self, joint_features, target_actions, own_candidates, action_slices, chunk_rows=2048):
+        """Q-values of every agent's K candidates: (B, features), (B, joint_action), [(B, K, act_i)] -> (n, B, K).
+
+        Agent i's candidate k is the joint target action with agent i's part replaced by
+        own_candidates[i][:, k]. Same result as `heads` on each state repeated K times with those
+        joint actions (tests/test_mastd3_speed.py), but several times faster: the first layer's
+        observation part is computed once per state (it does not depend on the candidate); the
+        states go through a chunk at a time (about `chunk_rows` candidate rows), so each layer's
+        activations stay in the CPU cache, in buffers reused from chunk to chunk; and each agent
+        gets plain matmuls (about 2x faster than `baddbmm` at this size).
         """
-        n_agents, batch_size, k, action_size = candidates.shape
-        w_obs, w_actions = self.fc1.weight.split([self.joint_obs_size, action_size], dim=1)
-        q_values = []
-        for i in range(n_agents):
-            from_obs = torch.addmm(self.fc1.bias[i], joint_obs[i], w_obs[i])
-            x = candidates[i].reshape(batch_size * k, action_size) @ w_actions[i]
-            x = F.relu_(x.view(batch_size, k, -1) + from_obs[:, None, :]).view(batch_size * k, -1)
-            x = F.relu_(torch.addmm(self.fc2.bias[i], x, self.fc2.weight[i]))
-            q_values.append(torch.addmm(self.fc3.bias[i], x, self.fc3.weight[i]).view(batch_size, k))
-        return torch.stack(q_values)
+        n_agents, (batch_size, k, _) = self.n_agents, own_candidates[0].shape
+        action_size, hidden = target_actions.shape[1], self.fc2.weight.shape[1]
+        w_obs, w_actions = self.fc1.weight.split([joint_features.shape[1], action_size], dim=1)
+        states = max(1, chunk_rows // k)  # states per chunk
+        joint = target_actions.new_empty(states, k, action_size)  # the chunk's joint candidate actions
+        h1, h2 = target_actions.new_empty(states * k, hidden), target_actions.new_empty(states * k, hidden)
+        q_values = target_actions.new_empty(n_agents, batch_size * k, 1)
+        for i, s in enumerate(action_slices):
+            from_obs = torch.addmm(self.fc1.bias[i], joint_features, w_obs[i])
+            for start in range(0, batch_size, states):
+                stop = min(start + states, batch_size)
+                rows = (stop - start) * k
+                chunk = joint[: stop - start]
+                chunk.copy_(target_actions[start:stop, None, :].expand(-1, k, -1))
+                chunk[:, :, s] = own_candidates[i][start:stop]
+                x = torch.mm(chunk.view(rows, action_size), w_actions[i], out=h1[:rows])
+                F.relu_(x.view(stop - start, k, hidden).add_(from_obs[start:stop, None, :]))
+                x = F.relu_(torch.mm(x, self.fc2.weight[i], out=h2[:rows]).add_(self.fc2.bias[i]))
+                torch.mm(x, self.fc3.weight[i], out=q_values[i, start * k : stop * k])
+        return q_values.add_(self.fc3.bias).view(n_agents, batch_size, k)
 
 
 class ReplayBuffer:
-    """Transitions of all agents, stored as joint (concatenated) observation and action rows."""
+    """Transitions of all agents as joint rows; each observation is stored once, binary image planes as bits.
 
-    def __init__(self, capacity: int, joint_obs_size: int, joint_action_size: int, n_agents: int, device):
-        self.capacity, self.device, self.size, self.pos = capacity, device, 0, 0
-        needed = capacity * 4 * (2 * joint_obs_size + joint_action_size + 2 * n_agents)
+    Row r holds copy k's joint observation of one step, r = (step * num_envs + k) % capacity. Its next
+    observation is row r + num_envs, except for the newest step (kept in `latest_next_obs`) and for
+    transitions that ended an episode (their real last observation is kept in `final_obs`). The
+    observation part of agent j sized `binary_sizes[j]` at its end holds only 0 and 1 (tank images).
+    """
+
+    def __init__(self, capacity: int, observation_sizes, binary_sizes, joint_action_size: int, n_agents: int,
+                 num_envs: int, device):
+        capacity = -(-capacity // num_envs) * num_envs  # whole steps: the next observation is num_envs rows on
+        self.capacity, self.num_envs, self.device, self.size, self.pos = capacity, num_envs, device, 0, 0
+        self.dense_slices, self.binary_slices, self.bit_slices = [], [], []
+        start, dense, bits = 0, 0, 0
+        for obs_size, binary_size in zip(observation_sizes, binary_sizes):
+            dense_size, packed_size = obs_size - binary_size, -(-binary_size // 8)
+            self.dense_slices.append((slice(start, start + dense_size), slice(dense, dense + dense_size)))
+            self.binary_slices.append(slice(start + dense_size, start + obs_size))
+            self.bit_slices.append(slice(bits, bits + packed_size))
+            start, dense, bits = start + obs_size, dense + dense_size, bits + packed_size
+        self.joint_obs_size = start
+        needed = capacity * (4 * (dense + joint_action_size + 2 * n_agents) + bits)
         available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
         if needed > 0.8 * available:  # fail now with advice, not later with the OOM killer
             raise MemoryError(f"a replay buffer of {capacity:,} transitions needs {needed / 2**30:.1f} GiB "
                               f"of {available / 2**30:.1f} GiB RAM: lower --buffer-size")
-        self.obs = np.zeros((capacity, joint_obs_size), dtype=np.float32)
-        self.next_obs = np.zeros((capacity, joint_obs_size), dtype=np.float32)
+        self.dense = np.zeros((capacity, dense), dtype=np.float32)
+        self.bits = np.zeros((capacity, bits), dtype=np.uint8)
         self.actions = np.zeros((capacity, joint_action_size), dtype=np.float32)
         self.rewards = np.zeros((capacity, n_agents), dtype=np.float32)
         self.terminations = np.zeros((capacity, n_agents), dtype=np.float32)
+        self.latest_next_obs = np.zeros((num_envs, self.joint_obs_size), dtype=np.float32)
+        self.final_obs = {}  # row -> packed real last observation of an episode that ended there
 
-    def add(self, obs, next_obs, actions, rewards, terminations):
-        rows = (self.pos + np.arange(len(obs))) % self.capacity
-        self.obs[rows], self.next_obs[rows], self.actions[rows] = obs, next_obs, actions
-        self.rewards[rows], self.terminations[rows] = rewards, terminations
-        self.pos = (self.pos + len(obs)) % self.capacity
-        self.size = min(self.size + len(obs), self.capacity)
+    def pack(self, obs):
+        """Joint observations (N, joint_obs) -> (dense floats, packed bits); refuses non-binary image values."""
+        dense = np.concatenate([obs[:, source] for source, _ in self.dense_slices], 1)
+        binary = [obs[:, s] for s in self.binary_slices]
+        if not all(((b == 0.0) | (b == 1.0)).all() for b in binary):
+            raise ValueError("observation values stored as bits must be 0 or 1")
+        return dense, np.concatenate([np.packbits(b.astype(np.uint8), axis=1) for b in binary], 1)
+
+    def unpack(self, dense, bits):
+        obs = np.empty((len(dense), self.joint_obs_size), dtype=np.float32)
+        for (target, source), binary, packed in zip(self.dense_slices, self.binary_slices, self.bit_slices):
+            obs[:, target] = dense[:, source]
+            obs[:, binary] = np.unpackbits(bits[:, packed], axis=1, count=binary.stop - binary.start)
+        return obs
+
+    def add(self, obs, real_next_obs, actions, rewards, terminations, episode_ended):
+        rows = self.pos + np.arange(self.num_envs)
+        for row in rows.tolist():
+            self.final_obs.pop(row, None)
+        self.dense[rows], self.bits[rows] = self.pack(obs)
+        self.actions[rows], self.rewards[rows], self.terminations[rows] = actions, rewards, terminations
+        for k in np.flatnonzero(episode_ended):  # the next row holds the next episode's first observation
+            self.final_obs[int(rows[k])] = self.pack(real_next_obs[k : k + 1])
+        self.latest_next_obs[:] = real_next_obs
+        self.pos = (self.pos + self.num_envs) % self.capacity
+        self.size = min(self.size + self.num_envs, self.capacity)
 
     def sample(self, batch_size: int, rng: np.random.Generator):
         rows = rng.integers(0, self.size, size=batch_size)
-        as_tensor = lambda array: torch.as_tensor(array[rows], device=self.device)
+        obs = self.unpack(self.dense[rows], self.bits[rows])
+        next_rows = (rows + self.num_envs) % self.capacity
+        next_obs = self.unpack(self.dense[next_rows], self.bits[next_rows])
+        newest_start = (self.pos - self.num_envs) % self.capacity
+        newest = (rows >= newest_start) & (rows < newest_start + self.num_envs)
+        next_obs[newest] = self.latest_next_obs[rows[newest] % self.num_envs]
+        for i, row in enumerate(rows.tolist()):
+            if row in self.final_obs:
+                next_obs[i] = self.unpack(*self.final_obs[row])[0]
+        as_tensor = lambda array: torch.as_tensor(array, device=self.device)
         # rewards and terminations agent-first, (n_agents, B), like the critics' outputs
-        return (as_tensor(self.obs), as_tensor(self.next_obs), as_tensor(self.actions),
-                as_tensor(self.rewards).T, as_tensor(self.terminations).T)
+        return (as_tensor(obs), as_tensor(next_obs), as_tensor(self.actions[rows]),
+                as_tensor(self.rewards[rows]).T, as_tensor(self.terminations[rows]).T)
 
 
 def joint_actions_of(actors, obs, obs_slices):
@@ -189,19 +314,19 @@ def joint_actions_of(actors, obs, obs_slices):
 
 
 def candidate_actions(target_actions, action_slices, num_candidates: int, noise: float, noise_clip: float):
-    """Each agent's candidate set A'_i: (n_agents, B, K, joint_action).
+    """Each agent's own candidate actions: a list, agent i's (B, K, action_i).
 
-    Row i holds K copies of the joint target action pi'(o') in which only agent i's action is
-    resampled, clip(pi'_i(o'_i) + clip(N(0, sigma^2), -c, c), -1, 1); every other agent keeps its
-    target action (SD3's sampling, restricted to one agent as in the paper's Eq. 20).
+    Agent i's candidates are K resamplings of its target action, clip(pi'_i(o'_i) + clip(N(0, sigma^2),
+    -c, c), -1, 1), while every other agent keeps its target action (SD3's sampling, restricted to
+    one agent as in the paper's Eq. 20): the set A'_i. Only agent i's part is stored; the joint
+    candidates are assembled a chunk at a time by `Critics.candidates_forward`.
     """
-    n_agents = len(action_slices)
-    candidates = target_actions[None, :, None, :].repeat(n_agents, 1, num_candidates, 1)
-    for i, s in enumerate(action_slices):
-        own = candidates[i, :, :, s]
-        sampled = own + (torch.randn_like(own) * noise).clamp(-noise_clip, noise_clip)
-        candidates[i, :, :, s] = sampled.clamp(-1.0, 1.0)
-    return candidates
+    own_candidates = []
+    for s in action_slices:
+        own = target_actions[:, None, s].expand(-1, num_candidates, -1)
+        sampled = own + (torch.randn(own.shape, device=own.device) * noise).clamp(-noise_clip, noise_clip)
+        own_candidates.append(sampled.clamp(-1.0, 1.0))
+    return own_candidates
 
 
 def softmax_value(q_values, beta: float):
@@ -221,13 +346,16 @@ def mastd3_target(rewards, terminations, candidate_q1, candidate_q2, gamma: floa
     return rewards + gamma * (1.0 - terminations) * softmax_value(q_hat, beta)
 
 
-def clip_grad_norm_per_agent(module: nn.Module, max_norm: float):
-    """Clip each agent's part of an `AgentsLinear` stack to `max_norm`, as separate networks would be."""
-    grads = [p.grad for p in module.parameters()]
+def clip_grad_norm_per_agent(critics: Critics, max_norm: float):
+    """Clip each agent's heads (its part of the `AgentsLinear` stacks) to `max_norm`, as separate networks
+    would be; the tank encoder that the agents' critics share is clipped to `max_norm` on its own."""
+    grads = [p.grad for layer in (critics.fc1, critics.fc2, critics.fc3) for p in layer.parameters()]
     norms = torch.stack([g.flatten(1).pow(2).sum(1) for g in grads]).sum(0).sqrt()
     scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
     for g in grads:
         g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
+    if not isinstance(critics.encoder, nn.Identity):  # MPE's identity has no parameters
+        nn.utils.clip_grad_norm_(critics.encoder.parameters(), max_norm)
 
 
 def soft_update(net: nn.Module, target: nn.Module, tau: float):
@@ -235,70 +363,67 @@ def soft_update(net: nn.Module, target: nn.Module, tau: float):
         target_param.data.mul_(1.0 - tau).add_(param.data, alpha=tau)
 
 
-def update(batch, nets, optimizers, obs_slices, action_slices, args: Args, update_index: int):
+@dataclass
+class Networks:
+    """What `update` trains: every agent's actor and twin critics, their targets and the optimizers."""
+
+    actors: list
+    target_actors: list
+    qf1: Critics
+    qf2: Critics
+    qf1_target: Critics
+    qf2_target: Critics
+    actor_optimizer: torch.optim.Optimizer
+    q_optimizer: torch.optim.Optimizer
+
+
+def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_index: int):
     """One MASTD3 update of every agent: twin critics always, actors and targets every d-th call."""
-    actors, target_actors, qf1, qf2, qf1_target, qf2_target = nets
-    actor_optimizer, q_optimizer = optimizers
     obs, next_obs, actions, rewards, terminations = batch
-    n_agents = len(actors)
+    n_agents = len(nets.actors)
     with torch.no_grad():
-        candidates = candidate_actions(joint_actions_of(target_actors, next_obs, obs_slices), action_slices,
-                                       args.num_candidates, args.policy_noise, args.noise_clip)
-        next_obs_all = next_obs.expand(n_agents, -1, -1)
-        candidate_q1 = qf1_target.candidates_forward(next_obs_all, candidates)
-        candidate_q2 = qf2_target.candidates_forward(next_obs_all, candidates)
+        next_actions = joint_actions_of(nets.target_actors, next_obs, obs_slices)
+        candidates = candidate_actions(next_actions, action_slices, args.num_candidates, args.policy_noise,
+                                       args.noise_clip)
+        candidate_q1 = nets.qf1_target.candidates_forward(nets.qf1_target.encode(next_obs), next_actions, candidates,
+                                                          action_slices)
+        candidate_q2 = nets.qf2_target.candidates_forward(nets.qf2_target.encode(next_obs), next_actions, candidates,
+                                                          action_slices)
         target = mastd3_target(rewards, terminations, candidate_q1, candidate_q2, args.gamma, args.beta)
 
-    obs_all, actions_all = obs.expand(n_agents, -1, -1), actions.expand(n_agents, -1, -1)
-    qf1_values, qf2_values = qf1(obs_all, actions_all), qf2(obs_all, actions_all)
+    actions_all = actions.expand(n_agents, -1, -1)
+    qf1_values, qf2_values = nets.qf1(obs, actions_all), nets.qf2(obs, actions_all)
     qf1_loss = F.mse_loss(qf1_values, target, reduction="none").mean(1)  # per agent
     qf2_loss = F.mse_loss(qf2_values, target, reduction="none").mean(1)
-    q_optimizer.zero_grad()
+    nets.q_optimizer.zero_grad()
     (qf1_loss + qf2_loss).sum().backward()
-    clip_grad_norm_per_agent(qf1, args.max_grad_norm)
-    clip_grad_norm_per_agent(qf2, args.max_grad_norm)
-    q_optimizer.step()
+    clip_grad_norm_per_agent(nets.qf1, args.max_grad_norm)
+    clip_grad_norm_per_agent(nets.qf2, args.max_grad_norm)
+    nets.q_optimizer.step()
     metrics = {"qf1_loss": qf1_loss.detach(), "qf2_loss": qf2_loss.detach(),
                "qf1_values": qf1_values.detach().mean(1), "qf2_values": qf2_values.detach().mean(1)}
 
     if update_index % args.policy_frequency == 0:
         # agent i's critic 1 judges agent i's new action, the other agents' actions come from the batch
-        policy_actions = [actor(obs[:, s]) for actor, s in zip(actors, obs_slices)]
+        policy_actions = [actor(obs[:, s]) for actor, s in zip(nets.actors, obs_slices)]
         per_agent_inputs = torch.stack([
             torch.cat([policy_actions[k] if k == i else actions[:, s] for k, s in enumerate(action_slices)], 1)
             for i in range(n_agents)
         ])
-        actor_loss = -qf1(obs_all, per_agent_inputs).mean(1)
-        actor_optimizer.zero_grad()
+        with torch.no_grad():  # the critic is not trained here: its encoder needs no gradient
+            features = nets.qf1.encode(obs)
+        actor_loss = -nets.qf1.heads(features, per_agent_inputs).mean(1)
+        nets.actor_optimizer.zero_grad()
         actor_loss.sum().backward()
-        for actor in actors:
+        for actor in nets.actors:
             nn.utils.clip_grad_norm_(actor.parameters(), args.max_grad_norm)
-        actor_optimizer.step()
-        for actor, target_actor in zip(actors, target_actors):
+        nets.actor_optimizer.step()
+        for actor, target_actor in zip(nets.actors, nets.target_actors):
             soft_update(actor, target_actor, args.tau)
-        soft_update(qf1, qf1_target, args.tau)
-        soft_update(qf2, qf2_target, args.tau)
+        soft_update(nets.qf1, nets.qf1_target, args.tau)
+        soft_update(nets.qf2, nets.qf2_target, args.tau)
         metrics["actor_loss"] = actor_loss.detach()
     return metrics
-
-
-def to_env_actions(actions, envs):
-    """Rescale actions from the actors' [-1, 1] to each agent's env bounds."""
-    return [low + (a + 1.0) * 0.5 * (high - low) for a, low, high in zip(actions, envs.action_lows, envs.action_highs)]
-
-
-def evaluate(actors, eval_envs, num_episodes: int, obs_slices, device):
-    """Mean team return of the deterministic policy over `num_episodes` episodes."""
-    returns = []
-    obs = eval_envs.reset()
-    while len(returns) < num_episodes:
-        with torch.no_grad():
-            joint_obs = torch.as_tensor(np.concatenate(obs, 1), device=device)
-            actions = [actor(joint_obs[:, s]).cpu().numpy() for actor, s in zip(actors, obs_slices)]
-        obs, _, _, _, infos = eval_envs.step(to_env_actions(actions, eval_envs))
-        if "episodes" in infos:
-            returns.extend(infos["episodes"].team_return.tolist())
-    return float(np.mean(returns[:num_episodes]))
 
 
 def slices_of(sizes):
@@ -308,7 +433,7 @@ def slices_of(sizes):
 
 
 def check_args(args: Args):
-    for name in ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_dim",
+    for name in ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_dim", "encoder_width",
                  "train_frequency", "policy_frequency", "eval_episodes", "num_candidates"):
         if getattr(args, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
@@ -318,7 +443,8 @@ def check_args(args: Args):
 
 
 if __name__ == "__main__":
-    args = tyro.cli(Args, default=env_defaults(Args))  # the paper's defaults for --env (envs.ENV_DEFAULTS)
+    # --env picks the starting defaults (the env's `train_defaults` in envs.REGISTRY); other flags still win
+    args = tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:])))
     check_args(args)
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
 
@@ -332,13 +458,15 @@ if __name__ == "__main__":
     device = torch.device("cuda" if torch.cuda.is_available() and args.cuda else "cpu")
 
     # env setup
-    envs = make_env(args.env, args.num_envs, seed=args.seed, reward_mode=args.reward_mode,
-                    mpe_backend=args.mpe_backend, max_cycles=args.max_cycles)
-    eval_envs = make_env(args.env, args.eval_episodes, seed=args.seed + 10_000, reward_mode=args.reward_mode,
-                         mpe_backend=args.mpe_backend, max_cycles=args.max_cycles)
-    n_agents = envs.n_agents
+    env_options = dict(reward_mode=args.reward_mode, mpe_backend=args.mpe_backend, max_cycles=args.max_cycles,
+                       scenario=args.scenario, action_mask=args.action_mask)
+    envs = make_env(args.env, args.num_envs, **env_options)
+    eval_envs = make_env(args.env, args.eval_episodes, **env_options)  # one evaluation episode per copy
+    if args.capture_video:  # one rendered copy; MPE renders through mpe2 itself
+        video_env = make_env(args.env, 1, **{**env_options, "mpe_backend": "mpe2"}, render_mode="rgb_array")
+    n_agents, layouts = envs.num_agents, envs.observation_layouts
     obs_slices, action_slices = slices_of(envs.observation_sizes), slices_of(envs.action_sizes)
-    joint_obs_size, joint_action_size = sum(envs.observation_sizes), sum(envs.action_sizes)
+    joint_action_size = sum(envs.action_sizes)
     # the run folder is made only once the env exists, so a bad --env leaves nothing behind
     writer = SummaryWriter(f"runs/{run_name}")
     writer.add_text(
@@ -346,23 +474,32 @@ if __name__ == "__main__":
         "|param|value|\n|-|-|\n%s" % ("\n".join([f"|{key}|{value}|" for key, value in vars(args).items()])),
     )
 
-    actors = [Actor(o, a, args.hidden_dim).to(device) for o, a in zip(envs.observation_sizes, envs.action_sizes)]
-    target_actors = [Actor(o, a, args.hidden_dim).to(device) for o, a in zip(envs.observation_sizes, envs.action_sizes)]
+    def make_actor(j):
+        return Actor(envs.observation_sizes[j], envs.action_sizes[j], args.hidden_dim, layouts[j],
+                     args.encoder_width).to(device)
+
+    def make_critics():
+        return Critics(n_agents, envs.observation_sizes, joint_action_size, args.hidden_dim, layouts[0],
+                       args.encoder_width).to(device)
+
+    actors = [make_actor(j) for j in range(n_agents)]
+    target_actors = [make_actor(j) for j in range(n_agents)]
     for actor, target_actor in zip(actors, target_actors):
         target_actor.load_state_dict(actor.state_dict())
-    qf1 = Critics(n_agents, joint_obs_size, joint_action_size, args.hidden_dim).to(device)
-    qf2 = Critics(n_agents, joint_obs_size, joint_action_size, args.hidden_dim).to(device)
-    qf1_target = Critics(n_agents, joint_obs_size, joint_action_size, args.hidden_dim).to(device)
-    qf2_target = Critics(n_agents, joint_obs_size, joint_action_size, args.hidden_dim).to(device)
+    qf1, qf2, qf1_target, qf2_target = make_critics(), make_critics(), make_critics(), make_critics()
     qf1_target.load_state_dict(qf1.state_dict())
     qf2_target.load_state_dict(qf2.state_dict())
     # one Adam over all agents' parameters is the same as one Adam per agent (Adam is per-parameter)
-    q_optimizer = torch.optim.Adam(list(qf1.parameters()) + list(qf2.parameters()), lr=args.critic_learning_rate)
-    actor_optimizer = torch.optim.Adam([p for actor in actors for p in actor.parameters()], lr=args.actor_learning_rate)
-    nets = (actors, target_actors, qf1, qf2, qf1_target, qf2_target)
-    optimizers = (actor_optimizer, q_optimizer)
+    nets = Networks(
+        actors, target_actors, qf1, qf2, qf1_target, qf2_target,
+        actor_optimizer=torch.optim.Adam([p for actor in actors for p in actor.parameters()], lr=args.actor_learning_rate),
+        q_optimizer=torch.optim.Adam(list(qf1.parameters()) + list(qf2.parameters()), lr=args.critic_learning_rate),
+    )
+    policy = policy_from_actors(actors, device)
 
-    rb = ReplayBuffer(args.buffer_size, joint_obs_size, joint_action_size, n_agents, device)
+    binary_sizes = [int(np.prod(layout.image_shape)) if layout else 0 for layout in layouts]
+    rb = ReplayBuffer(args.buffer_size, envs.observation_sizes, binary_sizes, joint_action_size, n_agents,
+                      args.num_envs, device)
     start_time = time.time()
     recent_returns = deque(maxlen=100)
     update_index, steps_since_update, next_log_step, next_eval_step = 0, 0, args.log_interval, args.eval_interval
@@ -370,6 +507,7 @@ if __name__ == "__main__":
     # TRY NOT TO MODIFY: start the game
     obs = envs.reset(seed=args.seed)
     for global_step in range(0, args.total_timesteps, args.num_envs):
+        steps_done = global_step + args.num_envs  # env steps once this iteration's step is taken
         # ALGO LOGIC: put action logic here
         joint_obs = np.concatenate(obs, 1)
         if global_step < args.learning_starts:
@@ -381,9 +519,7 @@ if __name__ == "__main__":
                 actions = actions.cpu().numpy()
 
         # TRY NOT TO MODIFY: execute the game and log data.
-        next_obs, rewards, terminations, truncations, infos = envs.step(
-            to_env_actions([actions[:, s] for s in action_slices], envs)
-        )
+        next_obs, rewards, terminations, truncations, infos = envs.step([actions[:, s] for s in action_slices])
         if "episodes" in infos:  # the mean of the episodes that ended at this step (one per env copy at most)
             episodes = infos["episodes"]
             recent_returns.extend(episodes.team_return)
@@ -392,49 +528,47 @@ if __name__ == "__main__":
             for j, agent in enumerate(envs.agents):
                 writer.add_scalar(f"charts/episodic_return/{agent}", episodes.agent_returns[:, j].mean(), global_step)
 
-        # TRY NOT TO MODIFY: save data to replay buffer; the real last observation of finished episodes
-        rb.add(joint_obs, np.concatenate(infos["final_observations"], 1), actions, rewards, terminations)
+        # TRY NOT TO MODIFY: save data to replay buffer: the executed actions (after any action mask) and
+        # the real next observation (the last one of an episode that ended, not the next episode's first)
+        rb.add(joint_obs, np.concatenate(infos["real_next_observations"], 1), np.concatenate(infos["executed_actions"], 1),
+               rewards, terminations, episode_ended=np.all(terminations | truncations, axis=1))
         obs = next_obs
 
         # ALGO LOGIC: training.
-        if global_step + args.num_envs > args.learning_starts:
+        if steps_done > args.learning_starts:
             steps_since_update += args.num_envs
             while steps_since_update >= args.train_frequency:
                 steps_since_update -= args.train_frequency
-                metrics = update(rb.sample(args.batch_size, rng), nets, optimizers, obs_slices, action_slices,
-                                 args, update_index)
+                metrics = update(rb.sample(args.batch_size, rng), nets, obs_slices, action_slices, args, update_index)
                 update_index += 1
-                if update_index % 10 == 1:  # log every 10th update, starting with the first
+                if update_index % 10 == 1:  # every 10th update from the first: small event files, smooth curves
                     for key, values in metrics.items():
                         writer.add_scalar(f"losses/{key}", values.mean().item(), global_step)
                         for j, agent in enumerate(envs.agents):
                             writer.add_scalar(f"losses/{key}/{agent}", values[j].item(), global_step)
                     writer.add_scalar("charts/SPS", int(global_step / (time.time() - start_time)), global_step)
 
-        if args.eval_interval and global_step + args.num_envs >= next_eval_step:
+        if args.eval_interval and steps_done >= next_eval_step:
             next_eval_step += args.eval_interval
-            eval_return = evaluate(actors, eval_envs, args.eval_episodes, obs_slices, device)
+            # the same start states at every evaluation (seed + 10,000), so evaluations compare policies only
+            eval_return = rollout(policy, eval_envs, seed=args.seed + 10_000).team_return.mean()
             writer.add_scalar("eval/episodic_return", eval_return, global_step)
-        if global_step + args.num_envs >= next_log_step:
+            if args.capture_video:
+                frames = []
+                rollout(policy, video_env, seed=args.seed + 10_000, on_step=lambda env: frames.append(env.render()))
+                save_video(frames, f"runs/{run_name}/videos/step_{steps_done}.gif", writer, "eval/video", global_step)
+        if steps_done >= next_log_step:
             next_log_step += args.log_interval
             recent = np.mean(recent_returns) if recent_returns else float("nan")
-            print(f"step {global_step + args.num_envs:>9,}/{args.total_timesteps:,}  "
+            print(f"step {steps_done:>9,}/{args.total_timesteps:,}  "
                   f"SPS {int(global_step / (time.time() - start_time)):>6}  return(last 100 ep) {recent:9.2f}", flush=True)
 
     if args.save_model:
         model_path = f"runs/{run_name}/{args.exp_name}.cleanrl_model"
-        torch.save({
-            "algorithm": "mastd3", "args": vars(args), "agents": envs.agents,
-            "observation_sizes": envs.observation_sizes, "action_sizes": envs.action_sizes,
-            "actors": [actor.state_dict() for actor in actors],
-            "qf1": qf1.state_dict(), "qf2": qf2.state_dict(),
-        }, model_path)
+        save_checkpoint(model_path, "mastd3", args, envs, actors, qf1, {
+            "actors": [actor.state_dict() for actor in actors], "qf1": qf1.state_dict(), "qf2": qf2.state_dict(),
+        })
         print(f"model saved to {model_path}")
-        from cleanrl_marl.evaluation import evaluate_checkpoint
-
-        episodic_returns = evaluate_checkpoint(model_path, eval_episodes=args.eval_episodes, seed=args.seed)
-        for idx, episodic_return in enumerate(episodic_returns):
-            writer.add_scalar("eval/checkpoint_episodic_return", episodic_return, idx)
 
     envs.close()
     eval_envs.close()

@@ -22,6 +22,28 @@ def make_mpe2(task: str, **task_kwargs):
     return MPE2_MODULES[task].parallel_env(continuous_actions=True, max_cycles=25, **task_kwargs)
 
 
+def state_of_mpe2(batched, mpe2_envs) -> dict:
+    """The batched env's state with copy k set to the world of ``mpe2_envs[k]`` (for ``set_state``)."""
+    state = batched.get_state()
+    for k, env in enumerate(mpe2_envs):
+        world, raw = env.unwrapped.world, env.unwrapped
+        assert [agent.name for agent in world.agents] == batched.agents
+        state["steps"][k] = raw.steps
+        if isinstance(batched, BatchedSimpleSpread):
+            assert raw.local_ratio == batched.local_ratio
+            state["agent_pos"][k] = [agent.state.p_pos for agent in world.agents]
+            state["agent_vel"][k] = [agent.state.p_vel for agent in world.agents]
+            state["landmark_pos"][k] = [landmark.state.p_pos for landmark in world.landmarks]
+        else:
+            speaker, listener = world.agents
+            state["goal"][k] = world.landmarks.index(speaker.goal_b)
+            state["speaker_pos"][k], state["message"][k] = speaker.state.p_pos, speaker.state.c
+            state["listener_pos"][k], state["listener_vel"][k] = listener.state.p_pos, listener.state.p_vel
+            state["landmark_pos"][k] = [landmark.state.p_pos for landmark in world.landmarks]
+            state["landmark_colors"][k] = [landmark.color for landmark in world.landmarks]
+    return state
+
+
 def crowd_spread_agents(mpe2_env, rng: np.random.Generator) -> None:
     """Put spread agents almost on top of each other, so contact forces and penalties are exercised."""
     centre = rng.uniform(-0.5, 0.5, 2)
@@ -44,7 +66,7 @@ def run_side_by_side(task: str, seed: int, crowd: bool = False, **task_kwargs) -
             if crowd and index % 2 == 0:
                 crowd_spread_agents(env, rng)
                 observations[index] = {a: env.unwrapped.observe(a) for a in env.agents}
-            batched.load_state_from(index, env)
+        batched.set_state(state_of_mpe2(batched, mpe2_envs))
         assert_observations_match(batched.observations(), observations, batched.agents, "after load")
 
         for step in range(1, batched.max_cycles + 1):
@@ -117,8 +139,8 @@ def test_spaces_match_mpe2(task):
         action_space = mpe2_env.action_space(agent)
         assert batched.action_sizes[k] == action_space.shape[0]
         assert batched.observation_sizes[k] == mpe2_env.observation_space(agent).shape[0]
-        np.testing.assert_array_equal(batched.action_low[k], action_space.low)
-        np.testing.assert_array_equal(batched.action_high[k], action_space.high)
+        np.testing.assert_array_equal(batched.action_lows[k], action_space.low)
+        np.testing.assert_array_equal(batched.action_highs[k], action_space.high)
     observations = batched.reset(seed=3)
     assert [obs.shape for obs in observations] == [(2, size) for size in batched.observation_sizes]
 
@@ -174,34 +196,6 @@ def test_reset_distributions_match_mpe2_ranges():
     assert counts.min() > 600  # goal landmark drawn uniformly among the three
 
 
-@pytest.mark.parametrize(
-    "make_actions, message",
-    [
-        (lambda: [np.zeros((2, 5))] * 2, "expected actions for 3 agents"),
-        (lambda: [np.zeros((2, 5)), np.zeros((2, 4)), np.zeros((2, 5))], "action of agent_1: expected shape"),
-        (lambda: [np.zeros((2, 5)), np.zeros((2, 5)), np.full((2, 5), np.nan)], "action of agent_2: NaN in env 0"),
-        (lambda: [np.zeros((2, 5)), np.zeros((2, 5)), np.array([[0.0] * 5, [0, 0, 1.5, 0, 0]])],
-         "action of agent_2: value 1.5 at env 1, dim 2 is outside"),
-        (lambda: [np.full((2, 5), -0.01), np.zeros((2, 5)), np.zeros((2, 5))], "action of agent_0: value -0.01"),
-    ],
-)
-def test_bad_actions_raise_naming_the_agent(make_actions, message):
-    batched = BatchedSimpleSpread(2)
-    batched.reset(seed=0)
-    before = batched.observations()
-    with pytest.raises(ValueError, match=message.replace("[", r"\[")):
-        batched.step(make_actions())
-    # A rejected step changes nothing.
-    for old, new in zip(before, batched.observations()):
-        np.testing.assert_array_equal(old, new)
-
-
-def test_speaker_listener_action_errors_name_the_speaker():
-    batched = BatchedSimpleSpeakerListener(3)
-    with pytest.raises(ValueError, match="action of speaker_0: expected shape \\(3, 3\\)"):
-        batched.step([np.zeros((3, 5)), np.zeros((3, 5))])
-
-
 def test_bad_arguments_are_rejected():
     with pytest.raises(ValueError, match="unknown batched mpe task"):
         make_batched_mpe("simple_tag", 2)
@@ -219,11 +213,13 @@ def test_bad_arguments_are_rejected():
         BatchedSimpleSpread(2).reset_envs(np.array([1, 0]))
 
 
-def test_load_state_from_rejects_other_task():
-    mpe2_env = make_mpe2("simple_speaker_listener")
-    mpe2_env.reset(seed=0)
-    with pytest.raises(ValueError, match="mpe2 env has agents"):
-        BatchedSimpleSpread(2).load_state_from(0, mpe2_env)
+def test_set_state_rejects_other_keys_and_shapes():
+    spread = BatchedSimpleSpread(2)
+    with pytest.raises(ValueError, match="expected the keys"):
+        spread.set_state(BatchedSimpleSpeakerListener(2).get_state())
+    wrong = BatchedSimpleSpread(3).get_state()
+    with pytest.raises(ValueError, match="'agent_pos' has shape \\(3, 3, 2\\), expected \\(2, 3, 2\\)"):
+        spread.set_state(wrong)
 
 
 def test_local_ratio_mixes_rewards_like_mpe2():
@@ -234,7 +230,7 @@ def test_local_ratio_mixes_rewards_like_mpe2():
         for index, agent in enumerate(mpe2_env.unwrapped.world.agents):
             agent.state.p_pos = np.array([0.1, 0.1 + 0.05 * index])  # all overlapping
         batched = BatchedSimpleSpread(1, local_ratio=local_ratio)
-        batched.load_state_from(0, mpe2_env)
+        batched.set_state(state_of_mpe2(batched, [mpe2_env]))
         action = np.zeros((1, 5), dtype=np.float32)
         _, rewards, _ = batched.step([action] * 3)
         _, expected, _, _, _ = mpe2_env.step({agent: action[0] for agent in batched.agents})

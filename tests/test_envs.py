@@ -6,16 +6,15 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from cleanrl_marl import envs as envs_module
-from cleanrl_marl.envs import PettingZooVecEnv, make_env
-from cleanrl_marl.matd3 import to_env_actions
+from cleanrl_marl.envs import REGISTRY, PettingZooBackend, VecEnv, make_env
 
 MPE_IDS = ["simple_spread", "simple_speaker_listener"]
 BACKENDS = ["batched", "mpe2"]
 
 
 def random_actions(envs, rng):
-    return [rng.uniform(low, high, size=(envs.num_envs, low.shape[0])).astype(np.float32)
-            for low, high in zip(envs.action_lows, envs.action_highs)]
+    """Uniform actions in [-1, 1], what the env layer takes."""
+    return [rng.uniform(-1.0, 1.0, size=(envs.num_envs, size)).astype(np.float32) for size in envs.action_sizes]
 
 
 def test_unknown_env_id_names_the_id_and_the_choices():
@@ -35,7 +34,8 @@ def test_non_positive_num_envs_is_rejected():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_nan_and_wrong_shape_and_out_of_bounds_actions_name_the_agent(backend):
-    envs = make_env("simple_speaker_listener", num_envs=2, seed=0, mpe_backend=backend)
+    envs = make_env("simple_speaker_listener", num_envs=2, mpe_backend=backend)
+    envs.reset(seed=0)
     good = random_actions(envs, np.random.default_rng(0))
     nan = [good[0], good[1].copy()]
     nan[1][0, 2] = np.nan
@@ -43,7 +43,7 @@ def test_nan_and_wrong_shape_and_out_of_bounds_actions_name_the_agent(backend):
         envs.step(nan)
     with pytest.raises(ValueError, match=r"speaker_0.*shape \(2, 5\).*expected \(2, 3\)"):
         envs.step([good[1], good[1]])
-    with pytest.raises(ValueError, match="listener_0.*outside the action space"):
+    with pytest.raises(ValueError, match=r"listener_0.*outside \[-1, 1\]"):
         envs.step([good[0], good[1] + 2.0])
     with pytest.raises(ValueError, match="one action array per agent"):
         envs.step(good[:1])
@@ -51,7 +51,7 @@ def test_nan_and_wrong_shape_and_out_of_bounds_actions_name_the_agent(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_speaker_listener_keeps_heterogeneous_sizes(backend):
-    envs = make_env("simple_speaker_listener", num_envs=3, seed=0, mpe_backend=backend)
+    envs = make_env("simple_speaker_listener", num_envs=3, mpe_backend=backend)
     assert envs.agents == ["speaker_0", "listener_0"]
     assert envs.observation_sizes == [3, 11] and envs.action_sizes == [3, 5]
     obs = envs.reset(seed=1)
@@ -62,7 +62,8 @@ def test_speaker_listener_keeps_heterogeneous_sizes(backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_episodes_auto_reset_after_25_steps_with_real_final_observation(backend):
-    envs = make_env("simple_spread", num_envs=2, seed=0, mpe_backend=backend)
+    envs = make_env("simple_spread", num_envs=2, mpe_backend=backend)
+    envs.reset(seed=0)
     rng = np.random.default_rng(0)
     for step in range(1, 26):
         obs, rewards, terminations, truncations, infos = envs.step(random_actions(envs, rng))
@@ -71,13 +72,15 @@ def test_episodes_auto_reset_after_25_steps_with_real_final_observation(backend)
     episodes = infos["episodes"]
     assert episodes.length.tolist() == [25, 25]
     # after the reset the returned observation is a new episode's, the final one is kept apart
-    assert not np.allclose(infos["final_observations"][0], obs[0])
+    assert not np.allclose(infos["real_next_observations"][0], obs[0])
+    assert infos["executed_actions"] is not None
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_team_reward_sum_mode_gives_every_agent_the_sum(backend):
-    summed = make_env("simple_spread", num_envs=2, seed=3, mpe_backend=backend)
-    individual = make_env("simple_spread", num_envs=2, seed=3, mpe_backend=backend, reward_mode="individual")
+    summed = make_env("simple_spread", num_envs=2, mpe_backend=backend)
+    individual = make_env("simple_spread", num_envs=2, mpe_backend=backend, reward_mode="individual")
+    summed.reset(seed=3), individual.reset(seed=3)
     rng_a, rng_b = np.random.default_rng(1), np.random.default_rng(1)
     team_return = np.zeros(2)
     for _ in range(25):
@@ -89,7 +92,8 @@ def test_team_reward_sum_mode_gives_every_agent_the_sum(backend):
 
 
 def test_speaker_listener_reward_is_shared_and_counted_once():
-    envs = make_env("simple_speaker_listener", num_envs=2, seed=0)
+    envs = make_env("simple_speaker_listener", num_envs=2)
+    envs.reset(seed=0)
     rng = np.random.default_rng(0)
     total = np.zeros(2)
     for _ in range(25):
@@ -101,24 +105,48 @@ def test_speaker_listener_reward_is_shared_and_counted_once():
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_same_seed_same_observations_different_seed_different(backend):
-    a = make_env("simple_spread", num_envs=2, seed=5, mpe_backend=backend).reset(seed=5)
-    b = make_env("simple_spread", num_envs=2, seed=5, mpe_backend=backend).reset(seed=5)
-    c = make_env("simple_spread", num_envs=2, seed=6, mpe_backend=backend).reset(seed=6)
+    a = make_env("simple_spread", num_envs=2, mpe_backend=backend).reset(seed=5)
+    b = make_env("simple_spread", num_envs=2, mpe_backend=backend).reset(seed=5)
+    c = make_env("simple_spread", num_envs=2, mpe_backend=backend).reset(seed=6)
     np.testing.assert_array_equal(a[0], b[0])
     assert not np.allclose(a[0], c[0])
     assert not np.allclose(a[0][0], a[0][1]), "copies of one vector env get different seeds"
 
 
-def test_rescaled_actions_stay_in_bounds_even_with_huge_noise():
-    envs = make_env("simple_speaker_listener", num_envs=4, seed=0)
-    rng = np.random.default_rng(0)
-    actor_out = [np.tanh(rng.normal(size=(4, n)) * 10).astype(np.float32) for n in envs.action_sizes]
-    noisy = [np.clip(a + rng.normal(size=a.shape) * 5.0, -1, 1).astype(np.float32) for a in actor_out]
-    for a, low, high in zip(to_env_actions(noisy, envs), envs.action_lows, envs.action_highs):
-        assert (a >= low).all() and (a <= high).all()
-    extremes = to_env_actions([np.full((4, n), -1.0, np.float32) for n in envs.action_sizes], envs)
-    np.testing.assert_array_equal(extremes[1], np.zeros((4, 5)))
-    envs.step(to_env_actions(noisy, envs))  # accepted: nothing out of bounds
+def test_unit_actions_are_rescaled_to_the_env_bounds():
+    """mpe2's Box(0, 1): -1 becomes 0, 1 becomes 1, 0 becomes 0.5; the batched backend sees the rescaled values."""
+    envs = make_env("simple_speaker_listener", num_envs=4, max_cycles=1000)
+    envs.reset(seed=0)
+    state = envs.get_state()
+    unit = [np.linspace(-1, 1, 4 * n, dtype=np.float32).reshape(4, n) for n in envs.action_sizes]
+    after_unit, *_ = envs.step(unit)
+    envs.set_state(state)
+    backend = envs._backend.batch  # the raw dynamics take env-scaled actions
+    after_scaled, *_ = backend.step([(a + 1.0) / 2.0 for a in unit])
+    for x, y in zip(after_unit, after_scaled):
+        np.testing.assert_array_equal(x, y)
+    assert [low.tolist() for low in envs.action_lows] == [[0.0] * 3, [0.0] * 5]
+
+
+def test_tank_action_mask_is_applied_and_the_executed_action_reported():
+    """Every tank drives left and shoots: once a wall or the edge is on its left, the mask zeroes move_x
+    (and nothing else), and the executed action is what the env layer reports."""
+    envs = make_env("tank_scoring", num_envs=2)
+    envs.reset(seed=0)
+    push = np.array([[-1.0, 0.0, 1.0]] * 2, np.float32)
+    blocked_steps = 0
+    for _ in range(60):
+        _, _, _, _, infos = envs.step([push] * 3)
+        for executed in infos["executed_actions"]:
+            np.testing.assert_array_equal(executed[:, 1:], push[:, 1:])
+            assert set(executed[:, 0].tolist()) <= {-1.0, 0.0}
+            blocked_steps += int((executed[:, 0] == 0.0).sum())
+    assert blocked_steps > 0, "driving left for 60 steps must reach a wall"
+    unmasked = make_env("tank_scoring", num_envs=2, action_mask=False)
+    unmasked.reset(seed=0)
+    actions = [push] * 3
+    _, _, _, _, infos = unmasked.step(actions)
+    assert infos["executed_actions"] is actions
 
 
 class DyingAgentsEnv(ParallelEnv):
@@ -151,7 +179,7 @@ class DyingAgentsEnv(ParallelEnv):
 
 
 def test_dead_agent_gets_zero_observation_zero_reward_and_stays_terminated():
-    envs = PettingZooVecEnv("dying", [DyingAgentsEnv], reward_mode="individual")
+    envs = VecEnv(PettingZooBackend("dying", [DyingAgentsEnv]), num_envs=1, reward_mode="individual")
     envs.reset(seed=0)
     act = [np.zeros((1, 1), np.float32)] * 2
     history = [envs.step(act) for _ in range(4)]
@@ -160,22 +188,50 @@ def test_dead_agent_gets_zero_observation_zero_reward_and_stays_terminated():
     assert term3[0].tolist() == [False, True] and rew3[0].tolist() == [1.0, 0.0]
     np.testing.assert_array_equal(obs3[1], np.zeros((1, 2)))
     _, _, _, trunc4, infos = history[3]
-    assert trunc4[0, 0] and infos["done"][0]
+    assert trunc4[0, 0] and "episodes" in infos
     assert infos["episodes"].agent_returns.tolist() == [[4.0, 2.0]]
 
 
 def test_reward_modes_are_validated():
     with pytest.raises(ValueError, match="reward_mode"):
         make_env("simple_spread", reward_mode="team")
-    assert set(envs_module.DEFAULT_REWARD_MODE.values()) <= set(envs_module.REWARD_MODES)
+    assert {spec.reward_mode for spec in REGISTRY.values()} <= set(envs_module.REWARD_MODES)
 
 
-def test_env_defaults_follow_the_env_named_on_the_command_line():
+def test_train_defaults_follow_the_env_named_on_the_command_line():
     from cleanrl_marl import m2atd3
 
-    mpe = envs_module.env_defaults(m2atd3.Args, ["--env", "simple_spread", "--seed", "3"])
-    tank = envs_module.env_defaults(m2atd3.Args, ["--seed", "3", "--env=tank_scoring"])
+    mpe = m2atd3.Args(**envs_module.train_defaults(["--env", "simple_spread", "--seed", "3"]))
+    tank = m2atd3.Args(**envs_module.train_defaults(["--seed", "3", "--env=tank_scoring"]))
     assert (mpe.batch_size, mpe.hidden_dim, mpe.actor_learning_rate) == (1024, 64, 0.01)
     assert (tank.batch_size, tank.hidden_dim, tank.actor_learning_rate) == (512, 128, 5e-4)
     assert tank.total_timesteps == 120_000 and tank.alpha == 0.5
-    assert envs_module.env_defaults(m2atd3.Args, []).batch_size == 1024
+    assert envs_module.train_defaults([]) == {} and envs_module.train_defaults(["--env", "nope"]) == {}
+
+
+def test_scenario_is_only_for_tank_and_reaches_the_env(tmp_path):
+    with pytest.raises(ValueError, match="takes no scenario"):
+        make_env("simple_spread", scenario="map.xlsx")
+    from tank.env import shipped_scenario
+
+    envs = make_env("tank_scoring", scenario=str(shipped_scenario("duel.xlsx")))
+    assert envs.agents == ["red_0"]
+
+
+def test_snapshot_restore_reproduces_the_batched_env_exactly():
+    envs = make_env("simple_spread", num_envs=3, max_cycles=100)
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        envs.step(random_actions(envs, rng))
+    state = envs.get_state()
+    actions = [random_actions(envs, rng) for _ in range(10)]
+    first = [envs.step(a)[:2] for a in actions]
+    envs.set_state(state)
+    again = [envs.step(a)[:2] for a in actions]
+    for (obs_a, rew_a), (obs_b, rew_b) in zip(first, again):
+        np.testing.assert_array_equal(rew_a, rew_b)
+        for x, y in zip(obs_a, obs_b):
+            np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="only the batched MPE backend"):
+        make_env("simple_spread", mpe_backend="mpe2").get_state()

@@ -9,17 +9,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 import tyro
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from cleanrl_marl.evaluation import evaluate_checkpoint, load_checkpoint
+from cleanrl_marl.evaluation import evaluate_checkpoint, load_checkpoint, make_eval_env
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3"]
 MPE_ENVS = ["simple_spread", "simple_speaker_listener"]
 TANK_ENVS = ["tank_scoring", "tank_battle"]
-# tank: 40-step episodes and a small MLP on the flat observation; a smoke run, not training
-TANK_RUN = ["--max-cycles", "40", "--buffer-size", "700"]
+# tank: 40-step episodes through the paper's encoder (small widths); a smoke run, not training
+TANK_RUN = ["--max-cycles", "40", "--buffer-size", "700", "--encoder-width", "8"]
 TINY_RUN = [
     "--total-timesteps", "600", "--learning-starts", "200", "--batch-size", "32", "--buffer-size", "1000",
     "--train-frequency", "50", "--eval-interval", "400", "--eval-episodes", "2", "--num-envs", "2",
@@ -70,11 +71,40 @@ def test_smoke_run_logs_expected_keys_and_saves_loadable_checkpoint(script, env,
     assert "SPS" in stdout and "return(last 100 ep)" in stdout
 
     checkpoint_path = run_dir / f"{script}.cleanrl_model"
-    checkpoint, actors = load_checkpoint(checkpoint_path)
-    assert checkpoint["algorithm"] == script and checkpoint["agents"] == agents
-    assert len(actors) == len(agents)
-    episode_returns = evaluate_checkpoint(checkpoint_path, eval_episodes=3, seed=1)
-    assert len(episode_returns) == 3 and all(np.isfinite(episode_returns))
+    checkpoint = load_checkpoint(checkpoint_path)
+    assert checkpoint.info["algorithm"] == script and checkpoint.agents == agents
+    assert len(checkpoint.actors) == len(agents)
+    episodes = evaluate_checkpoint(checkpoint_path, eval_episodes=3, seed=1)
+    assert len(episodes.team_return) == 3 and np.isfinite(episodes.team_return).all()
+    # the loaded actors are the trained ones: they act like the saved state dicts in the script's Actor
+    module = importlib.import_module(f"cleanrl_marl.{script}")
+    envs = make_eval_env(checkpoint, 2)
+    obs = envs.reset(seed=0)
+    for j, state in enumerate(checkpoint.info["state_dicts"]["actors"]):
+        actor = module.Actor(envs.observation_sizes[j], envs.action_sizes[j], checkpoint.args["hidden_dim"],
+                             envs.observation_layouts[j], checkpoint.args["encoder_width"])
+        actor.load_state_dict(state)
+        with torch.no_grad():
+            x = torch.as_tensor(obs[j])
+            torch.testing.assert_close(checkpoint.actors[j](x), actor(x))
+
+
+# charts/episodic_return of `--seed 7` TINY_RUN runs without evaluation (2 copies), recorded before the
+# env layer was restructured: the restructuring must not move the MPE results.
+PINNED_RETURNS = {
+    ("maddpg", "simple_spread"): [-82.8722, -97.0894, -53.4027, -84.3534, -84.5392, -90.8293, -62.7309, -67.122],
+    ("matd3", "simple_speaker_listener"): [-28.1175, -43.4215, -11.7588, -24.2282, -33.5912, -35.551, -40.1144, -18.6029],
+    ("m2atd3", "simple_spread"): [-82.8722, -97.0894, -53.4027, -84.3534, -83.1012, -89.4799, -61.1139, -67.6681],
+    ("mastd3", "simple_speaker_listener"): [-28.1175, -43.4215, -11.7588, -24.2282, -33.5912, -36.8759, -40.0024, -18.747],
+}
+
+
+@pytest.mark.parametrize("script, env", list(PINNED_RETURNS))
+def test_first_episode_returns_are_the_ones_pinned_before_the_env_layer_changed(script, env, tmp_path):
+    run_dir, _ = run_script(script, env, tmp_path, "--seed", "7", "--eval-interval", "0")
+    returns = [e.value for e in scalars(run_dir).Scalars("charts/episodic_return")]
+    # episodes 5-8 come after learning started (step 200): the updates are pinned too
+    np.testing.assert_allclose(returns[:8], PINNED_RETURNS[script, env], rtol=0, atol=1e-3)
 
 
 @pytest.mark.parametrize("num_envs", ["1", "2"])
@@ -123,3 +153,37 @@ def test_wrong_env_id_is_a_clear_error(tmp_path):
     result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert result.returncode != 0 and "unknown env id 'simple_sprad'" in result.stderr
     assert not (tmp_path / "runs").exists(), "a failed start leaves no half-written run folder"
+
+
+def test_checkpoint_loads_with_weights_only_and_pickled_objects_are_refused(tmp_path):
+    run_dir, _ = run_script("matd3", "simple_spread", tmp_path, "--save-model", "--eval-interval", "0")
+    path = run_dir / "matd3.cleanrl_model"
+    info = torch.load(path, weights_only=True)  # plain values only: no code runs when it is read
+    assert info["args"]["env"] == "simple_spread" and isinstance(info["actor_programs"][0], bytes)
+    evil = tmp_path / "evil.cleanrl_model"
+    torch.save({**info, "args": np.random.default_rng(0)}, evil)  # a pickled Python object
+    with pytest.raises(ValueError, match="refused: the file holds pickled Python objects"):
+        load_checkpoint(evil)
+    torch.save({"algorithm": "matd3"}, tmp_path / "partial.cleanrl_model")
+    with pytest.raises(ValueError, match="missing keys"):
+        load_checkpoint(tmp_path / "partial.cleanrl_model")
+
+
+def test_capture_video_writes_gifs_and_logs_them(tmp_path):
+    run_dir, _ = run_script("matd3", "tank_scoring", tmp_path, "--capture-video", *TANK_RUN)
+    (gif,) = sorted((run_dir / "videos").glob("*.gif"))
+    from PIL import Image
+
+    with Image.open(gif) as image:
+        assert image.n_frames == 41  # the reset frame and 40 steps
+        assert image.size[0] > 100
+    assert "eval/video" in scalars(run_dir).Tags()["images"]
+
+
+def test_tank_run_trains_on_an_edited_scenario(tmp_path):
+    from tank.env import shipped_scenario
+
+    run_dir, _ = run_script("m2atd3", "tank_scoring", tmp_path, "--scenario", str(shipped_scenario("duel.xlsx")),
+                            "--save-model", *TANK_RUN)
+    checkpoint = load_checkpoint(run_dir / "m2atd3.cleanrl_model")
+    assert checkpoint.agents == ["red_0"]  # the duel map has one red tank: the networks adapted

@@ -106,11 +106,11 @@ def test_smoothed_target_actions_noise_is_clipped_and_actions_bounded():
 
 def test_all_agents_critics_agree_with_separate_linear_layers():
     torch.manual_seed(0)
-    critics = matd3.Critics(3, joint_obs_size=4, joint_action_size=2, hidden_dim=8)
-    obs, actions = torch.randn(3, 5, 4), torch.randn(3, 5, 2)
+    critics = matd3.Critics(3, observation_sizes=[1, 3], joint_action_size=2, hidden_dim=8)
+    obs, actions = torch.randn(5, 4), torch.randn(3, 5, 2)
     out = critics(obs, actions)
     for i in range(3):
-        x = torch.cat([obs[i], actions[i]], -1)
+        x = torch.cat([obs, actions[i]], -1)
         for layer, last in ((critics.fc1, False), (critics.fc2, False), (critics.fc3, True)):
             x = x @ layer.weight[i] + layer.bias[i]
             x = x if last else torch.relu(x)
@@ -119,8 +119,8 @@ def test_all_agents_critics_agree_with_separate_linear_layers():
 
 def test_per_agent_gradient_clipping_matches_clipping_each_agent_alone():
     torch.manual_seed(0)
-    critics = matd3.Critics(2, joint_obs_size=3, joint_action_size=1, hidden_dim=4)
-    out = critics(torch.randn(2, 7, 3), torch.randn(2, 7, 1))
+    critics = matd3.Critics(2, observation_sizes=[1, 2], joint_action_size=1, hidden_dim=4)
+    out = critics(torch.randn(7, 3), torch.randn(2, 7, 1))
     (out[0].sum() * 100.0 + out[1].sum() * 1e-3).backward()
     norms_before = torch.stack([p.grad.flatten(1).pow(2).sum(1) for p in critics.parameters()]).sum(0).sqrt()
     matd3.clip_grad_norm_per_agent(critics, 0.5)
@@ -132,9 +132,9 @@ def test_per_agent_gradient_clipping_matches_clipping_each_agent_alone():
 
 def test_mastd3_candidates_forward_equals_forward_on_repeated_states():
     torch.manual_seed(0)
-    critics = mastd3.Critics(3, joint_obs_size=6, joint_action_size=4, hidden_dim=8)
-    obs, candidates = torch.randn(3, 5, 6), torch.rand(3, 5, 7, 4) * 2 - 1
+    critics = mastd3.Critics(3, observation_sizes=[2, 2, 2], joint_action_size=4, hidden_dim=8)
+    obs, candidates = torch.randn(5, 6), torch.rand(3, 5, 7, 4) * 2 - 1
     with torch.no_grad():
-        fast = critics.candidates_forward(obs, candidates)
-        plain = critics(obs[:, :, None, :].expand(-1, -1, 7, -1).reshape(3, 35, 6), candidates.reshape(3, 35, 4))
+        fast = critics.candidates_forward(critics.encode(obs), candidates)
+        plain = critics(obs[:, None, :].expand(-1, 7, -1).reshape(35, 6), candidates.reshape(3, 35, 4))
     torch.testing.assert_close(fast, plain.view(3, 5, 7))

@@ -11,7 +11,7 @@ from cleanrl_marl import m2atd3, maddpg, mastd3, matd3
 OBS_SIZES, ACTION_SIZES = [3, 11], [3, 5]  # heterogeneous, like speaker-listener
 
 
-def make_nets(script, twin: bool):
+def make_nets(script, twin: bool, optimizer=lambda params: torch.optim.Adam(params, lr=1e-2)):
     torch.manual_seed(0)
     args = script.Args(batch_size=16, hidden_dim=8)
     if hasattr(args, "num_candidates"):
@@ -20,12 +20,11 @@ def make_nets(script, twin: bool):
     joint_obs, joint_act = sum(OBS_SIZES), sum(ACTION_SIZES)
     actors = [script.Actor(o, a, 8) for o, a in zip(OBS_SIZES, ACTION_SIZES)]
     target_actors = copy.deepcopy(actors)
-    critics = [script.Critics(n, joint_obs, joint_act, 8) for _ in range(2 if twin else 1)]
+    critics = [script.Critics(n, OBS_SIZES, joint_act, 8) for _ in range(2 if twin else 1)]
     target_critics = copy.deepcopy(critics)
-    q_optimizer = torch.optim.Adam([p for c in critics for p in c.parameters()], lr=1e-2)
-    actor_optimizer = torch.optim.Adam([p for a in actors for p in a.parameters()], lr=1e-2)
-    nets = (actors, target_actors, *critics, *target_critics)
-    return args, nets, (actor_optimizer, q_optimizer)
+    q_optimizer = optimizer([p for c in critics for p in c.parameters()])
+    actor_optimizer = optimizer([p for a in actors for p in a.parameters()])
+    return args, script.Networks(actors, target_actors, *critics, *target_critics, actor_optimizer, q_optimizer)
 
 
 def make_batch(seed=0, batch=16):
@@ -44,14 +43,15 @@ def flat(modules):
 
 @pytest.mark.parametrize("script", [matd3, m2atd3, mastd3])
 def test_policy_delay_actors_and_targets_change_only_every_dth_update(script):
-    args, nets, optimizers = make_nets(script, twin=True)
+    args, nets = make_nets(script, twin=True)
     args.policy_frequency = 3
-    actors, target_actors, qf1, qf2, qf1_target, qf2_target = nets
+    actors, target_actors, qf1, qf2 = nets.actors, nets.target_actors, nets.qf1, nets.qf2
+    qf1_target, qf2_target = nets.qf1_target, nets.qf2_target
     obs_slices, action_slices = script.slices_of(OBS_SIZES), script.slices_of(ACTION_SIZES)
     for update_index in range(7):
         before_actor, before_targets = flat(actors), flat(target_actors + [qf1_target, qf2_target])
         before_critic = flat([qf1, qf2])
-        metrics = script.update(make_batch(update_index), nets, optimizers, obs_slices, action_slices, args, update_index)
+        metrics = script.update(make_batch(update_index), nets, obs_slices, action_slices, args, update_index)
         actor_moved = not torch.equal(before_actor, flat(actors))
         targets_moved = not torch.equal(before_targets, flat(target_actors + [qf1_target, qf2_target]))
         assert not torch.equal(before_critic, flat([qf1, qf2])), "critics update every call"
@@ -62,11 +62,11 @@ def test_policy_delay_actors_and_targets_change_only_every_dth_update(script):
 
 
 def test_maddpg_updates_actor_critic_and_targets_every_call():
-    args, nets, optimizers = make_nets(maddpg, twin=False)
-    actors, target_actors, qf, qf_target = nets
+    args, nets = make_nets(maddpg, twin=False)
+    actors, target_actors, qf, qf_target = nets.actors, nets.target_actors, nets.qf, nets.qf_target
     for update_index in range(3):
         before = [flat(actors), flat(target_actors), flat([qf]), flat([qf_target])]
-        maddpg.update(make_batch(update_index), nets, optimizers, maddpg.slices_of(OBS_SIZES),
+        maddpg.update(make_batch(update_index), nets, maddpg.slices_of(OBS_SIZES),
                       maddpg.slices_of(ACTION_SIZES), args, update_index)
         after = [flat(actors), flat(target_actors), flat([qf]), flat([qf_target])]
         assert all(not torch.equal(b, a) for b, a in zip(before, after))
@@ -74,34 +74,104 @@ def test_maddpg_updates_actor_critic_and_targets_every_call():
 
 def test_actor_update_moves_each_actor_only_through_its_own_critic():
     """Agent 0's actor loss must not depend on agent 1's critic: zeroing critic 1 leaves actor 0's step."""
-    args, nets, _ = make_nets(matd3, twin=True)
+    # plain SGD: Adam's first step amplifies float rounding of near-zero gradients
+    sgd = lambda params: torch.optim.SGD(params, lr=1e-2)
+    args, nets = make_nets(matd3, twin=True, optimizer=sgd)
+    _, nets_b = make_nets(matd3, twin=True, optimizer=sgd)
     obs_slices, action_slices = matd3.slices_of(OBS_SIZES), matd3.slices_of(ACTION_SIZES)
-    nets_b = copy.deepcopy(nets)
-
-    def sgd(nets):  # plain SGD: Adam's first step amplifies float rounding of near-zero gradients
-        return (torch.optim.SGD([p for a in nets[0] for p in a.parameters()], lr=1e-2),
-                torch.optim.SGD(list(nets[2].parameters()) + list(nets[3].parameters()), lr=1e-2))
-
-    optimizers, optimizers_b = sgd(nets), sgd(nets_b)
     with torch.no_grad():  # scramble agent 1's critic in copy b
-        for layer in (nets_b[2].fc1, nets_b[2].fc2, nets_b[2].fc3):
+        for layer in (nets_b.qf1.fc1, nets_b.qf1.fc2, nets_b.qf1.fc3):
             layer.weight[1].normal_()
     batch = make_batch(3)
-    matd3.update(batch, nets, optimizers, obs_slices, action_slices, args, 0)
-    matd3.update(batch, nets_b, optimizers_b, obs_slices, action_slices, args, 0)
-    assert torch.allclose(flat([nets[0][0]]), flat([nets_b[0][0]]), atol=1e-6)
-    assert not torch.allclose(flat([nets[0][1]]), flat([nets_b[0][1]]))
+    matd3.update(batch, nets, obs_slices, action_slices, args, 0)
+    matd3.update(batch, nets_b, obs_slices, action_slices, args, 0)
+    assert torch.allclose(flat([nets.actors[0]]), flat([nets_b.actors[0]]), atol=1e-6)
+    assert not torch.allclose(flat([nets.actors[1]]), flat([nets_b.actors[1]]))
 
 
 def test_replay_buffer_wraps_around_and_samples_agent_first():
-    rb = matd3.ReplayBuffer(5, joint_obs_size=2, joint_action_size=1, n_agents=3, device="cpu")
+    rb = matd3.ReplayBuffer(6, [1, 1], [0, 0], joint_action_size=1, n_agents=3, num_envs=2, device="cpu")
     for start in range(0, 8, 2):
         rows = np.arange(start, start + 2, dtype=np.float32)
-        rb.add(np.stack([rows, rows], 1), np.stack([rows, rows], 1) + 100, rows[:, None],
-               np.repeat(rows[:, None], 3, 1), np.zeros((2, 3)))
-    assert rb.size == 5
-    assert sorted(rb.obs[:, 0].tolist()) == [3.0, 4.0, 5.0, 6.0, 7.0]
+        rb.add(np.stack([rows, rows], 1), np.stack([rows, rows], 1) + 2, rows[:, None],
+               np.repeat(rows[:, None], 3, 1), np.zeros((2, 3)), episode_ended=np.zeros(2, bool))
+    assert rb.size == 6
+    assert sorted(rb.dense[:, 0].tolist()) == [2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
     obs, next_obs, actions, rewards, terminations = rb.sample(64, np.random.default_rng(0))
     assert rewards.shape == (3, 64) and terminations.shape == (3, 64)
-    torch.testing.assert_close(next_obs[:, 0], obs[:, 0] + 100)
+    assert set(obs[:, 0].tolist()) == {2.0, 3.0, 4.0, 5.0, 6.0, 7.0}  # the newest step included
+    torch.testing.assert_close(next_obs[:, 0], obs[:, 0] + 2)
     torch.testing.assert_close(rewards[0], obs[:, 0])
+    torch.testing.assert_close(actions[:, 0], obs[:, 0])
+
+
+def test_replay_buffer_stores_images_as_bits_and_each_observation_once():
+    """Two agents with 3 dense values and a 10-value binary image each, 2 env copies; copy 1's episode ends."""
+    rng = np.random.default_rng(0)
+    rb = matd3.ReplayBuffer(8, [13, 13], [10, 10], joint_action_size=2, n_agents=2, num_envs=2, device="cpu")
+    assert rb.dense.shape == (8, 6) and rb.bits.shape == (8, 4) and rb.bits.dtype == np.uint8
+
+    def observation():
+        obs = rng.integers(0, 2, size=(2, 26)).astype(np.float32)
+        obs[:, [0, 1, 2, 13, 14, 15]] = rng.normal(size=(2, 6))
+        return obs
+
+    obs, transitions = observation(), []
+    for step in range(3):
+        real_next = observation()
+        ended = np.array([False, step == 1])
+        next_obs = real_next.copy()
+        if ended[1]:
+            next_obs[1] = observation()[1]  # auto-reset: the next step starts a new episode
+        rb.add(obs, real_next, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), episode_ended=ended)
+        transitions += [(obs[k].copy(), real_next[k].copy()) for k in range(2)]
+        obs = next_obs
+    sampled_obs, sampled_next, *_ = rb.sample(200, np.random.default_rng(1))
+    expected = {tuple(o): n for o, n in transitions}
+    for o, n in zip(sampled_obs.numpy(), sampled_next.numpy()):
+        np.testing.assert_array_equal(n, expected[tuple(o)])
+    with pytest.raises(ValueError, match="0 or 1"):
+        rb.add(np.full((2, 26), 0.5, np.float32), obs, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)),
+               episode_ended=np.zeros(2, bool))
+
+
+def test_tank_encoder_reads_units_and_image_from_the_layout_slices():
+    """The encoder's unit MLP sees exactly the layout's features and its CNN exactly the layout's image."""
+    from cleanrl_marl.envs import make_env
+
+    envs = make_env("tank_battle", num_envs=2)
+    obs = envs.reset(seed=0)
+    layout = envs.observation_layouts[0]
+    features, image = layout.split(obs[0])
+    torch.manual_seed(0)
+    encoder = matd3.Encoder(layout.n_features, layout.image_shape, width=8)
+    assert encoder.output_size == 16
+    joint = torch.as_tensor(np.concatenate(obs, 1))
+    actor_input = joint[:, :envs.observation_sizes[0]]  # a strided slice of the joint row, as the actors get it
+    with torch.no_grad():
+        out = encoder(actor_input)
+        expected_units = encoder.units(torch.as_tensor(features.reshape(2, -1)))
+        expected_image = encoder.image(torch.as_tensor(image))
+    assert out.shape == (2, 16)
+    torch.testing.assert_close(out, torch.cat([expected_units, expected_image], 1))
+    assert image.sum() > 0 and (image[:, 2] > 0).any(), "the own tank shows in the friendly-units channel"
+
+
+def test_tank_critics_encode_every_tank_with_one_encoder_and_see_every_action():
+    from cleanrl_marl.envs import make_env
+
+    envs = make_env("tank_scoring", num_envs=2)
+    obs = envs.reset(seed=0)
+    torch.manual_seed(0)
+    critics = matd3.Critics(3, envs.observation_sizes, 9, hidden_dim=16, layout=envs.observation_layouts[0],
+                            encoder_width=8)
+    joint = torch.as_tensor(np.concatenate(obs, 1))
+    with torch.no_grad():
+        features = critics.encode(joint)
+        per_tank = [critics.encoder(torch.as_tensor(o)) for o in obs]
+        torch.testing.assert_close(features, torch.cat(per_tank, 1))
+        actions = torch.zeros(3, 2, 9)
+        base = critics(joint, actions)
+        actions[:, :, 8] = 1.0  # the last tank's shoot action changes every agent's Q
+        assert (critics(joint, actions) != base).all()
+    assert base.shape == (3, 2)

@@ -77,6 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     add("--seed", type=int, default=None, help="seed of the env reset and the bots (default: random)")
     add("--max-steps", type=int, default=None, help="episode length (default: the scenario's rules sheet)")
     add("--tile-size", type=int, default=24, help="pixels per tile (default 24)")
+    add("--action-mask", action="store_true",
+        help="apply the paper's wall mask to every tank's action (as policies trained with it expect)")
     add("--record", type=Path, metavar="FILE",
         help="save the episode to FILE (.npz; load with tank.recording.load_episode)")
     add("--record-state", action="store_true", help="also record env.state() at every step")
@@ -154,6 +156,7 @@ def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, Polic
         controlled_teams=tuple(TEAM_NAMES[t] for t in teams_present),
         bot_difficulty=args.difficulty,
         max_cycles=args.max_steps,
+        apply_action_mask=args.action_mask,
     )
     try:
         controllers, humans = build_controllers(env, mode=args.mode, human_team=args.human_team,
@@ -172,6 +175,7 @@ def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, Polic
         "mode": args.mode,
         "difficulty": args.difficulty,
         "max_steps": env.game.max_steps,
+        "action_mask": args.action_mask,
         "controllers": {agent: describe(c) for agent, c in controllers.items()},
     }
     try:

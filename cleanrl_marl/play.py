@@ -1,0 +1,101 @@
+"""Play the tank game against a trained team, or let trained teams play each other.
+
+    python -m cleanrl_marl.play pvai runs/tank_battle__m2atd3__1__1700000000/m2atd3.cleanrl_model
+    python -m cleanrl_marl.play aivai RED.cleanrl_model BLUE.cleanrl_model --headless --record battle.npz
+    python -m cleanrl_marl.play aivai RED.cleanrl_model --difficulty hard --headless --record vs_bot.npz
+    python -m cleanrl_marl.play aivai runs/tank_scoring__matd3__1__1700000000/matd3.cleanrl_model   # watch
+
+``pvai``: you (WASD + SPACE, ``--human-team``, blue by default) against the checkpoint's team in a
+window. ``aivai``: the first checkpoint drives red, the second (if given) blue, else the scripted
+bot (``--difficulty``) does. Any other option goes to ``python -m tank.play`` (``--seed``,
+``--record``, ``--fps``, ``--max-steps``, ...). The task and scenario are the checkpoint's, and
+the paper's action mask is applied when the checkpoint was trained with it.
+
+This is the torch side of the tank play tool: ``tank`` itself never imports torch. A checkpoint's
+actors are loaded with :func:`cleanrl_marl.evaluation.load_checkpoint` (no pickled code runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+
+from cleanrl_marl.evaluation import Checkpoint, load_checkpoint
+
+TASKS = {"tank_scoring": "scoring", "tank_battle": "battle"}
+TEAMS = ("red", "blue")
+
+
+def checkpoint_policy_factory(checkpoint: Checkpoint) -> Callable[[str, Any, Any], Callable[[np.ndarray], np.ndarray]]:
+    """A tank.play policy factory: tank k of a team is driven by the checkpoint's actor k.
+
+    Observations are team-relative (friendly units first), so a team trained as red can drive blue.
+    """
+
+    def factory(agent: str, observation_space: Any, action_space: Any) -> Callable[[np.ndarray], np.ndarray]:
+        index = int(agent.rsplit("_", 1)[1])
+        if index >= len(checkpoint.actors):
+            raise ValueError(f"{agent}: the checkpoint has {len(checkpoint.actors)} actors ({checkpoint.agents})")
+        if observation_space.shape != (checkpoint.info["observation_sizes"][index],):
+            raise ValueError(f"{agent}: observation size {observation_space.shape} differs from the checkpoint's "
+                             f"{checkpoint.info['observation_sizes'][index]}: another scenario?")
+        actor = checkpoint.actors[index]
+
+        def policy(observation: np.ndarray) -> np.ndarray:
+            with torch.no_grad():
+                action = actor(torch.as_tensor(observation, dtype=torch.float32)[None])[0]
+            return action.numpy()
+
+        return policy
+
+    return factory
+
+
+def _tank_argv(checkpoint: Checkpoint) -> list[str]:
+    """tank.play options that reproduce the checkpoint's training env."""
+    env_id = checkpoint.args["env"]
+    if env_id not in TASKS:
+        raise SystemExit(f"error: the checkpoint was trained on {env_id!r}; play needs one of {sorted(TASKS)}")
+    argv = ["--task", TASKS[env_id]]
+    if checkpoint.args.get("scenario"):
+        argv += ["--scenario", checkpoint.args["scenario"]]
+    if checkpoint.args.get("max_cycles"):
+        argv += ["--max-steps", str(checkpoint.args["max_cycles"])]
+    if checkpoint.args.get("action_mask", True):
+        argv.append("--action-mask")
+    return argv
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The ``python -m cleanrl_marl.play`` command; returns the exit status."""
+    from tank import play as tank_play
+
+    parser = argparse.ArgumentParser(prog="python -m cleanrl_marl.play", description=__doc__.splitlines()[0],
+                                     epilog="Other options are passed to python -m tank.play (see its --help).")
+    parser.add_argument("mode", choices=("pvai", "aivai"), help="pvai: you against a checkpoint; aivai: checkpoints "
+                        "(or a checkpoint and the bot) against each other")
+    parser.add_argument("checkpoints", nargs="+", help="pvai: one checkpoint; aivai: red's, and optionally blue's")
+    parser.add_argument("--human-team", choices=TEAMS, default="blue", help="pvai: your team (default blue)")
+    args, tank_options = parser.parse_known_args(argv)
+    if len(args.checkpoints) > (1 if args.mode == "pvai" else 2):
+        parser.error(f"{args.mode} takes {'one checkpoint' if args.mode == 'pvai' else 'one or two checkpoints'}, "
+                     f"got {len(args.checkpoints)}")
+    try:
+        checkpoints = [load_checkpoint(path) for path in args.checkpoints]
+    except (FileNotFoundError, ValueError) as error:
+        parser.error(str(error))
+    if args.mode == "pvai":
+        ai_team = TEAMS[1 - TEAMS.index(args.human_team)]
+        mode_argv, factories = ["--mode", "pvb", "--human-team", args.human_team], {ai_team: checkpoints[0]}
+    else:
+        mode_argv, factories = ["--mode", "bvb"], dict(zip(TEAMS, checkpoints))
+    policy_factories = {team: checkpoint_policy_factory(checkpoint) for team, checkpoint in factories.items()}
+    return tank_play.main([*_tank_argv(checkpoints[0]), *mode_argv, *tank_options], policy_factories=policy_factories)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,46 @@
+"""python -m cleanrl_marl.play: a trained team in the tank play tool, headless."""
+
+import numpy as np
+import pytest
+import torch
+
+from cleanrl_marl import play
+from cleanrl_marl.evaluation import load_checkpoint
+from tests.test_scripts import TANK_RUN, run_script
+
+
+@pytest.fixture(scope="module")
+def battle_checkpoint(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("battle")
+    run_dir, _ = run_script("matd3", "tank_battle", folder, "--save-model", *TANK_RUN)
+    return run_dir / "matd3.cleanrl_model"
+
+
+def test_aivai_checkpoint_against_the_bot_plays_the_checkpoints_actions(battle_checkpoint, tmp_path, capsys):
+    from tank.recording import load_episode
+
+    record = tmp_path / "battle.npz"
+    status = play.main(["aivai", str(battle_checkpoint), "--headless", "--seed", "3", "--max-steps", "30",
+                        "--record", str(record)])
+    assert status == 0
+    episode = load_episode(record)
+    assert episode.metadata["action_mask"] is True  # trained with the mask: played with it
+    checkpoint = load_checkpoint(battle_checkpoint)
+    red = [i for i, team in enumerate(episode.teams) if team == "red"]
+    assert [episode.agents[i] for i in red] == checkpoint.agents
+    for t in range(episode.num_steps):
+        for k, i in enumerate(red):
+            if episode.alive[t, i]:
+                with torch.no_grad():
+                    expected = checkpoint.actors[k](torch.as_tensor(episode.observations[t, i][None]))[0].numpy()
+                np.testing.assert_allclose(episode.actions[t, i], expected, atol=1e-6)
+    assert "steps" in capsys.readouterr().out
+
+
+def test_two_checkpoints_play_each_other_and_bad_input_is_refused(battle_checkpoint, tmp_path):
+    assert play.main(["aivai", str(battle_checkpoint), str(battle_checkpoint), "--headless", "--seed", "1",
+                      "--max-steps", "10"]) == 0
+    with pytest.raises(SystemExit):
+        play.main(["pvai", str(battle_checkpoint), str(battle_checkpoint)])
+    with pytest.raises(SystemExit):
+        play.main(["aivai", str(tmp_path / "missing.cleanrl_model")])
