@@ -2,13 +2,17 @@
 
     python benchmark/training_speed.py                 # update timing + whole runs (a few minutes)
     python benchmark/training_speed.py --skip-runs     # update timing only
+    python benchmark/training_speed.py --reference /tmp/old --scripts matd3 --configs batched:8
+                                                       # whole runs against another checkout, interleaved
 
 1. Update time: one update of every agent (critics + actors) at batch 1024 for each script on
    simple_spread, with 1 and 2 torch threads, in this process, alternating to share the noise.
 2. Whole runs: each script as a subprocess on simple_spread for ``--steps`` env steps with the
    paper's schedule (25,600 warm-up steps, an update every 100 env steps), for the env backends
    and copy counts given; the scripts' own SPS (env steps / wall second, warm-up included) is read
-   from their last progress line.
+   from their last progress line. With ``--reference CHECKOUT`` every run is repeated with that
+   checkout's scripts and package (e.g. ``git worktree add /tmp/old <rev>``), alternating, and the
+   table gives the ratio new / reference of the wall times.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import copy
 import importlib
+import os
 import re
 import subprocess
 import sys
@@ -35,13 +40,13 @@ def build_learner(script, obs_sizes, action_sizes, batch_size):
     n = len(obs_sizes)
     actors = [script.Actor(o, a, args.hidden_dim) for o, a in zip(obs_sizes, action_sizes)]
     twin = hasattr(args, "policy_frequency")
-    critics = [script.Critics(n, sum(obs_sizes), sum(action_sizes), args.hidden_dim) for _ in range(2 if twin else 1)]
-    nets = (actors, copy.deepcopy(actors), *critics, *copy.deepcopy(critics))
-    optimizers = (
-        torch.optim.Adam([p for a in actors for p in a.parameters()], lr=args.actor_learning_rate),
-        torch.optim.Adam([p for c in critics for p in c.parameters()], lr=args.critic_learning_rate),
+    critics = [script.Critics(n, obs_sizes, sum(action_sizes), args.hidden_dim) for _ in range(2 if twin else 1)]
+    nets = script.Networks(
+        actors, copy.deepcopy(actors), *critics, *copy.deepcopy(critics),
+        actor_optimizer=torch.optim.Adam([p for a in actors for p in a.parameters()], lr=args.actor_learning_rate),
+        q_optimizer=torch.optim.Adam([p for c in critics for p in c.parameters()], lr=args.critic_learning_rate),
     )
-    return args, nets, optimizers
+    return args, nets
 
 
 def time_updates(threads_options=(1, 2), repeats=5, updates=40):
@@ -58,11 +63,11 @@ def time_updates(threads_options=(1, 2), repeats=5, updates=40):
     for _ in range(repeats):
         for threads in threads_options:
             torch.set_num_threads(threads)
-            for name, (script, args, nets, optimizers) in learners.items():
+            for name, (script, args, nets) in learners.items():
                 slices_o, slices_a = script.slices_of(obs_sizes), script.slices_of(action_sizes)
                 start = time.perf_counter()
                 for k in range(updates):
-                    script.update(batch_tensors, nets, optimizers, slices_o, slices_a, args, k)
+                    script.update(batch_tensors, nets, slices_o, slices_a, args, k)
                 elapsed = (time.perf_counter() - start) / updates
                 results.setdefault((name, threads), []).append(elapsed)
     print("\n## One update of all 3 agents, batch 1024 (median of %d x %d updates)\n" % (repeats, updates))
@@ -75,14 +80,15 @@ def time_updates(threads_options=(1, 2), repeats=5, updates=40):
     return results
 
 
-def whole_run(script, steps, num_envs, backend, threads):
+def whole_run(script, steps, num_envs, backend, threads, root=ROOT):
     command = [
-        sys.executable, str(ROOT / "cleanrl_marl" / f"{script}.py"), "--env", "simple_spread",
+        sys.executable, str(root / "cleanrl_marl" / f"{script}.py"), "--env", "simple_spread",
         "--total-timesteps", str(steps), "--num-envs", str(num_envs), "--mpe-backend", backend,
         "--torch-threads", str(threads), "--eval-interval", "0", "--log-interval", str(steps),
     ]
     start = time.perf_counter()
-    out = subprocess.run(command, capture_output=True, text=True, cwd="/tmp", check=True).stdout
+    environment = {**os.environ, "PYTHONPATH": str(root)}  # that checkout's cleanrl_marl package
+    out = subprocess.run(command, capture_output=True, text=True, cwd="/tmp", check=True, env=environment).stdout
     wall = time.perf_counter() - start
     sps = int(re.findall(r"SPS\s+(\d+)", out)[-1])
     return sps, wall
@@ -92,6 +98,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=150_000, help="env steps of each whole run")
     parser.add_argument("--skip-runs", action="store_true", help="only time the updates")
+    parser.add_argument("--reference", type=Path, help="another checkout whose scripts run alternately, for ratios")
     parser.add_argument("--scripts", nargs="+", default=SCRIPTS)
     parser.add_argument("--configs", nargs="+", default=["batched:8", "batched:1", "mpe2:8", "mpe2:1"],
                         help="backend:num_envs pairs for the whole runs")
@@ -101,13 +108,17 @@ def main():
     if args.skip_runs:
         return
     print(f"\n## Whole runs on simple_spread, {args.steps:,} env steps (warm-up 25,600 included), 1 torch thread\n")
-    print("| script | backend | num_envs | SPS | wall s |")
-    print("|---|---|---|---|---|")
+    print("| script | backend | num_envs | SPS | wall s |" + (" reference wall s | ratio |" if args.reference else ""))
+    print("|---|---|---|---|---|" + ("---|---|" if args.reference else ""))
     for config in args.configs:
         backend, num_envs = config.split(":")
         for script in args.scripts:
             sps, wall = whole_run(script, args.steps, int(num_envs), backend, threads=1)
-            print(f"| {script} | {backend} | {num_envs} | {sps} | {wall:.1f} |", flush=True)
+            row = f"| {script} | {backend} | {num_envs} | {sps} | {wall:.1f} |"
+            if args.reference:
+                _, reference_wall = whole_run(script, args.steps, int(num_envs), backend, 1, root=args.reference)
+                row += f" {reference_wall:.1f} | {wall / reference_wall:.2f} |"
+            print(row, flush=True)
 
 
 if __name__ == "__main__":

@@ -83,6 +83,8 @@ class Args:
     """env steps between evaluations of the deterministic policy (0 turns evaluation off)"""
     eval_episodes: int = 10
     """the number of episodes of each evaluation"""
+    checkpoint_interval: int = 0
+    """env steps between checkpoints in `runs/{run_name}/checkpoints/` (for the Q-bias tool, docs/qbias.md; 0: none)"""
 
 
 class Encoder(nn.Module):
@@ -353,7 +355,7 @@ def check_args(args: Args):
                  "train_frequency", "eval_episodes"):
         if getattr(args, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
-    for name in ("learning_starts", "eval_interval", "exploration_noise"):
+    for name in ("learning_starts", "eval_interval", "checkpoint_interval", "exploration_noise"):
         if getattr(args, name) < 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
 
@@ -412,12 +414,18 @@ if __name__ == "__main__":
     )
     policy = policy_from_actors(actors, device)
 
+    def save_model(path):  # the final model (--save-model) and the periodic checkpoints
+        save_checkpoint(path, "maddpg", args, envs, actors, qf, {
+            "actors": [actor.state_dict() for actor in actors], "qf": qf.state_dict(),
+        })
+
     binary_sizes = [int(np.prod(layout.image_shape)) if layout else 0 for layout in layouts]
     rb = ReplayBuffer(args.buffer_size, envs.observation_sizes, binary_sizes, joint_action_size, n_agents,
                       args.num_envs, device)
     start_time = time.time()
     recent_returns = deque(maxlen=100)
     update_index, steps_since_update, next_log_step, next_eval_step = 0, 0, args.log_interval, args.eval_interval
+    next_checkpoint_step = args.checkpoint_interval
 
     # TRY NOT TO MODIFY: start the game
     obs = envs.reset(seed=args.seed)
@@ -472,6 +480,10 @@ if __name__ == "__main__":
                 frames = []
                 rollout(policy, video_env, seed=args.seed + 10_000, on_step=lambda env: frames.append(env.render()))
                 save_video(frames, f"runs/{run_name}/videos/step_{steps_done}.gif", writer, "eval/video", global_step)
+        if args.checkpoint_interval and steps_done >= next_checkpoint_step:
+            next_checkpoint_step += args.checkpoint_interval
+            os.makedirs(f"runs/{run_name}/checkpoints", exist_ok=True)
+            save_model(f"runs/{run_name}/checkpoints/step_{steps_done}.cleanrl_model")
         if steps_done >= next_log_step:
             next_log_step += args.log_interval
             recent = np.mean(recent_returns) if recent_returns else float("nan")
@@ -480,9 +492,7 @@ if __name__ == "__main__":
 
     if args.save_model:
         model_path = f"runs/{run_name}/{args.exp_name}.cleanrl_model"
-        save_checkpoint(model_path, "maddpg", args, envs, actors, qf, {
-            "actors": [actor.state_dict() for actor in actors], "qf": qf.state_dict(),
-        })
+        save_model(model_path)
         print(f"model saved to {model_path}")
 
     envs.close()

@@ -34,7 +34,7 @@ DEFAULT_BIN_STEPS = 5_000  # 300 points for the paper's 1.5M steps; 25 logged po
 SUMMARY_KEYS = ("charts/episodic_return", "charts/episodic_length", "charts/SPS", "losses/qf1_values",
                 "eval/", "qbias/")  # a trailing "/" takes every key under it
 CONFIDENCE = 0.95
-DISPLAY_NAMES = {"maddpg": "MADDPG", "matd3": "MATD3", "m2atd3": "M2ATD3", "mastd3": "MASTD3"}
+DISPLAY_NAMES = {"maddpg": "MADDPG", "matd3": "MATD3", "m2atd3": "M2ATD3", "mastd3": "MASTD3", "mathd3": "MATHD3"}
 FINAL_KEYS = {"train": "charts/episodic_return", "eval": "eval/episodic_return"}
 FINAL_EPISODES = {"train": 1000, "eval": 50}
 

@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from cleanrl_marl import plots
 
-ALGORITHMS = ("maddpg", "matd3", "m2atd3", "mastd3")
+ALGORITHMS = ("maddpg", "matd3", "m2atd3", "mastd3", "mathd3")
 SCRIPTS_DIR = Path(__file__).resolve().parent
 DEFAULT_SUMMARIES = Path("benchmark") / "summaries"
 DEFAULT_SCRATCH = Path("benchmark") / "results" / "scratch"

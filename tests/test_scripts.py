@@ -16,7 +16,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from cleanrl_marl.evaluation import evaluate_checkpoint, load_checkpoint, make_eval_env
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3"]
+SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3", "mathd3"]
 MPE_ENVS = ["simple_spread", "simple_speaker_listener"]
 TANK_ENVS = ["tank_scoring", "tank_battle"]
 # tank: 40-step episodes through the paper's encoder (small widths); a smoke run, not training

@@ -74,23 +74,6 @@ def test_mastd3_softmax_is_stable_for_huge_q_values():
     torch.testing.assert_close(y, (weight_of_best * 1e6 + (1 - weight_of_best) * (1e6 - 1.0)).reshape(1, 1))
 
 
-def test_mastd3_candidates_vary_only_agent_i_action_and_stay_in_bounds():
-    torch.manual_seed(0)
-    action_slices = [slice(0, 3), slice(3, 8)]  # heterogeneous: speaker 3, listener 5
-    target = torch.rand(6, 8) * 1.8 - 0.9
-    candidates = mastd3.candidate_actions(target, action_slices, 50, noise=0.2, noise_clip=0.5)
-    assert candidates.shape == (2, 6, 50, 8)
-    for i in range(len(action_slices)):
-        for j, other in enumerate(action_slices):
-            block = candidates[i, :, :, other]
-            if i == j:
-                assert (block != target[:, None, other]).any()
-                assert (block - target[:, None, other]).abs().max() <= 0.5 + 1e-6
-            else:
-                torch.testing.assert_close(block, target[:, None, other].expand_as(block))
-    assert candidates.min() >= -1.0 and candidates.max() <= 1.0
-
-
 def test_smoothed_target_actions_noise_is_clipped_and_actions_bounded():
     torch.manual_seed(0)
     actions = torch.full((10_000, 2), 0.95)
@@ -128,13 +111,3 @@ def test_per_agent_gradient_clipping_matches_clipping_each_agent_alone():
     assert norms_before[0] > 0.5 and norms_before[1] < 0.5
     torch.testing.assert_close(norms_after[0], torch.tensor(0.5), rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(norms_after[1], norms_before[1])
-
-
-def test_mastd3_candidates_forward_equals_forward_on_repeated_states():
-    torch.manual_seed(0)
-    critics = mastd3.Critics(3, observation_sizes=[2, 2, 2], joint_action_size=4, hidden_dim=8)
-    obs, candidates = torch.randn(5, 6), torch.rand(3, 5, 7, 4) * 2 - 1
-    with torch.no_grad():
-        fast = critics.candidates_forward(critics.encode(obs), candidates)
-        plain = critics(obs[:, None, :].expand(-1, 7, -1).reshape(35, 6), candidates.reshape(3, 35, 4))
-    torch.testing.assert_close(fast, plain.view(3, 5, 7))

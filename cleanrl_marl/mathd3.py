@@ -1,0 +1,540 @@
+# docs and experiment results can be found at docs/mathd3.md
+"""MATHD3: MATD3 with a third critic, its target weighing the twins' min with the third critic (paper Eq. 13)."""
+import os
+import random
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+import tyro
+from torch.utils.tensorboard import SummaryWriter
+
+from cleanrl_marl.envs import make_env, train_defaults
+from cleanrl_marl.evaluation import policy_from_actors, rollout, save_checkpoint, save_video
+
+
+@dataclass
+class Args:
+    exp_name: str = os.path.basename(__file__)[: -len(".py")]
+    """the name of this experiment"""
+    seed: int = 1
+    """seed of the experiment"""
+    torch_deterministic: bool = True
+    """if toggled, `torch.backends.cudnn.deterministic=True`"""
+    torch_threads: int = 1
+    """number of CPU threads torch may use (1 is fastest for these small networks on 2 cores)"""
+    cuda: bool = False
+    """if toggled, cuda will be enabled (if available)"""
+    save_model: bool = False
+    """whether to save the model (actors, critics, args) into the `runs/{run_name}` folder"""
+    capture_video: bool = False
+    """whether to save one evaluation episode as a GIF at every evaluation (`runs/{run_name}/videos`, and TensorBoard)"""
+    log_interval: int = 25_000
+    """env steps between the one-line progress summaries on the terminal"""
+
+    # Algorithm specific arguments
+    env: str = "simple_spread"
+    """the id of the environment (simple_spread, simple_speaker_listener, tank_scoring, tank_battle, or a PettingZoo module path)"""
+    mpe_backend: str = "batched"
+    """for MPE ids: `batched` (numpy, all env copies at once, tested equal to mpe2) or `mpe2` (mpe2's own env)"""
+    reward_mode: Optional[str] = None
+    """`sum` (team reward), `shared` or `individual`; default per env (docs/envs.md)"""
+    max_cycles: Optional[int] = None
+    """episode length; default: the env's own (25 for the MPE tasks, the scenario's for tank)"""
+    scenario: Optional[str] = None
+    """tank ids: a scenario workbook (.xlsx) to train on instead of the shipped map (docs/tank.md)"""
+    action_mask: bool = True
+    """tank ids: apply the paper's action mask (no move into walls); the buffer stores the executed action"""
+    total_timesteps: int = 1_500_000
+    """total env steps of the experiment, summed over the env copies (60,000 episodes of 25 steps)"""
+    num_envs: int = 8
+    """the number of env copies stepped together"""
+    actor_learning_rate: float = 0.01
+    """the learning rate of the actors' optimizer"""
+    critic_learning_rate: float = 0.01
+    """the learning rate of the critics' optimizer"""
+    buffer_size: int = 1_000_000
+    """the replay memory buffer size (transitions)"""
+    gamma: float = 0.95
+    """the discount factor gamma"""
+    tau: float = 0.01
+    """target smoothing coefficient"""
+    batch_size: int = 1024
+    """the batch size of samples from the replay memory"""
+    hidden_dim: int = 64
+    """the width of the two hidden layers of every actor and critic (the heads, on tank)"""
+    encoder_width: int = 64
+    """tank ids: the width of the encoder's unit-feature MLP (2 layers) and of its image CNN's output"""
+    max_grad_norm: float = 0.5
+    """the gradient norm clip of each agent's actor and critics"""
+    exploration_noise: float = 0.1
+    """the standard deviation of the Gaussian exploration noise (in units of half the action range)"""
+    learning_starts: int = 25_600
+    """env steps of uniformly random actions before learning starts"""
+    train_frequency: int = 100
+    """env steps between two updates (each update trains every agent once)"""
+    policy_frequency: int = 2
+    """the policy delay d: actors and targets are updated every d-th critic update"""
+    policy_noise: float = 0.2
+    """the standard deviation of the target policy smoothing noise (in units of half the action range)"""
+    noise_clip: float = 0.5
+    """the clip of the target policy smoothing noise (in units of half the action range)"""
+    alpha: float = 0.5
+    """the weight of the twins' min; 1 - alpha weighs the third critic Q_{i,3}"""
+    eval_interval: int = 100_000
+    """env steps between evaluations of the deterministic policy (0 turns evaluation off)"""
+    eval_episodes: int = 10
+    """the number of episodes of each evaluation"""
+    checkpoint_interval: int = 0
+    """env steps between checkpoints in `runs/{run_name}/checkpoints/` (for the Q-bias tool, docs/qbias.md; 0: none)"""
+
+
+class Encoder(nn.Module):
+    """The paper's tank encoder (Fig. 11): unit features through a 2-layer MLP, the image through a small CNN.
+
+    `n_features` and `image_shape` come from the env's `observation_layout`: an observation is the
+    unit features, then the flattened (channels, height, width) binary image.
+    """
+
+    def __init__(self, n_features: int, image_shape, width: int):
+        super().__init__()
+        self.n_features, self.image_shape = n_features, tuple(image_shape)
+        self.units = nn.Sequential(nn.Linear(n_features, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
+        channels, height, _ = self.image_shape
+        cnn_side = ((height - 4) // 3 + 1 - 3) // 2 + 1  # 25 -> 8 -> 3
+        self.image = nn.Sequential(
+            nn.Conv2d(channels, 16, kernel_size=4, stride=3), nn.ReLU(),
+            nn.Conv2d(16, 32, kernel_size=3, stride=2), nn.ReLU(),
+            nn.Flatten(), nn.Linear(32 * cnn_side * cnn_side, width), nn.ReLU(),
+        )
+        self.output_size = 2 * width
+
+    def forward(self, obs):
+        units = obs[:, : self.n_features]
+        # the image part as a (B, C, H, W) view, not a copy (each row's image is contiguous): 2x faster
+        channels, height, width = self.image_shape
+        image = obs.as_strided((obs.shape[0], channels, height, width), (obs.stride(0), height * width, width, 1),
+                               obs.storage_offset() + self.n_features)
+        return torch.cat([self.units(units), self.image(image)], 1)
+
+
+def make_encoder(obs_size: int, layout, width: int):
+    """(encoder, its output size): the tank encoder where the env has an observation layout, else the identity."""
+    if layout is None:  # MPE: flat vectors straight into the MLPs
+        return nn.Identity(), obs_size
+    encoder = Encoder(layout.n_features, layout.image_shape, width)
+    return encoder, encoder.output_size
+
+
+class Actor(nn.Module):
+    """One agent's deterministic policy: its own observation -> action in [-1, 1]."""
+
+    def __init__(self, obs_size: int, action_size: int, hidden_dim: int, layout=None, encoder_width: int = 64):
+        super().__init__()
+        self.encoder, features = make_encoder(obs_size, layout, encoder_width)
+        self.fc1 = nn.Linear(features, hidden_dim)
+        self.fc2 = nn.Linear(hidden_dim, hidden_dim)
+        self.fc_mu = nn.Linear(hidden_dim, action_size)
+
+    def forward(self, x):
+        x = F.relu(self.fc1(self.encoder(x)))
+        x = F.relu(self.fc2(x))
+        return torch.tanh(self.fc_mu(x))
+
+
+class AgentsLinear(nn.Module):
+    """`n_agents` independent linear layers applied together: (n_agents, B, in) -> (n_agents, B, out)."""
+
+    def __init__(self, n_agents: int, in_features: int, out_features: int):
+        super().__init__()
+        bound = 1.0 / np.sqrt(in_features)  # nn.Linear's default initialisation, per agent
+        self.weight = nn.Parameter(torch.empty(n_agents, in_features, out_features).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(n_agents, 1, out_features).uniform_(-bound, bound))
+
+    def forward(self, x):
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class Critics(nn.Module):
+    """Every agent's centralised Q-network, one per agent, evaluated in one batched pass.
+
+    Input: the joint observation (B, joint_obs) and, per agent, the joint action its critic is
+    asked about (n_agents, B, joint_action). Output: (n_agents, B) Q-values. On tank one encoder
+    encodes each tank's observation once per batch, shared by all agents' critics of this set
+    (docs/matd3.md#tank); the heads see every tank's encoding and every tank's action.
+    """
+
+    def __init__(self, n_agents: int, observation_sizes, joint_action_size: int, hidden_dim: int, layout=None,
+                 encoder_width: int = 64):
+        super().__init__()
+        self.n_agents = n_agents
+        self.encoder, features = make_encoder(observation_sizes[0], layout, encoder_width)
+        joint_features = sum(observation_sizes) if layout is None else n_agents * features
+        self.fc1 = AgentsLinear(n_agents, joint_features + joint_action_size, hidden_dim)
+        self.fc2 = AgentsLinear(n_agents, hidden_dim, hidden_dim)
+        self.fc3 = AgentsLinear(n_agents, hidden_dim, 1)
+
+    def encode(self, joint_obs):
+        """(B, joint_obs) -> (B, joint_features): every agent's observation through the encoder."""
+        if isinstance(self.encoder, nn.Identity):
+            return joint_obs
+        batch_size = joint_obs.shape[0]  # tank observations all have one size: one row per tank
+        return self.encoder(joint_obs.reshape(batch_size * self.n_agents, -1)).reshape(batch_size, -1)
+
+    def heads(self, joint_features, joint_actions):
+        x = torch.cat([joint_features.expand(self.n_agents, -1, -1), joint_actions], -1)
+        x = F.relu(self.fc1(x))
+        x = F.relu(self.fc2(x))
+        return self.fc3(x).squeeze(-1)
+
+    def forward(self, joint_obs, joint_actions):
+        return self.heads(self.encode(joint_obs), joint_actions)
+
+
+class ReplayBuffer:
+    """Transitions of all agents as joint rows; each observation is stored once, binary image planes as bits.
+
+    Row r holds copy k's joint observation of one step, r = (step * num_envs + k) % capacity. Its next
+    observation is row r + num_envs, except for the newest step (kept in `latest_next_obs`) and for
+    transitions that ended an episode (their real last observation is kept in `final_obs`). The
+    observation part of agent j sized `binary_sizes[j]` at its end holds only 0 and 1 (tank images).
+    """
+
+    def __init__(self, capacity: int, observation_sizes, binary_sizes, joint_action_size: int, n_agents: int,
+                 num_envs: int, device):
+        capacity = -(-capacity // num_envs) * num_envs  # whole steps: the next observation is num_envs rows on
+        self.capacity, self.num_envs, self.device, self.size, self.pos = capacity, num_envs, device, 0, 0
+        self.dense_slices, self.binary_slices, self.bit_slices = [], [], []
+        start, dense, bits = 0, 0, 0
+        for obs_size, binary_size in zip(observation_sizes, binary_sizes):
+            dense_size, packed_size = obs_size - binary_size, -(-binary_size // 8)
+            self.dense_slices.append((slice(start, start + dense_size), slice(dense, dense + dense_size)))
+            self.binary_slices.append(slice(start + dense_size, start + obs_size))
+            self.bit_slices.append(slice(bits, bits + packed_size))
+            start, dense, bits = start + obs_size, dense + dense_size, bits + packed_size
+        self.joint_obs_size = start
+        needed = capacity * (4 * (dense + joint_action_size + 2 * n_agents) + bits)
+        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        if needed > 0.8 * available:  # fail now with advice, not later with the OOM killer
+            raise MemoryError(f"a replay buffer of {capacity:,} transitions needs {needed / 2**30:.1f} GiB "
+                              f"of {available / 2**30:.1f} GiB RAM: lower --buffer-size")
+        self.dense = np.zeros((capacity, dense), dtype=np.float32)
+        self.bits = np.zeros((capacity, bits), dtype=np.uint8)
+        self.actions = np.zeros((capacity, joint_action_size), dtype=np.float32)
+        self.rewards = np.zeros((capacity, n_agents), dtype=np.float32)
+        self.terminations = np.zeros((capacity, n_agents), dtype=np.float32)
+        self.latest_next_obs = np.zeros((num_envs, self.joint_obs_size), dtype=np.float32)
+        self.final_obs = {}  # row -> packed real last observation of an episode that ended there
+
+    def pack(self, obs):
+        """Joint observations (N, joint_obs) -> (dense floats, packed bits); refuses non-binary image values."""
+        dense = np.concatenate([obs[:, source] for source, _ in self.dense_slices], 1)
+        binary = [obs[:, s] for s in self.binary_slices]
+        if not all(((b == 0.0) | (b == 1.0)).all() for b in binary):
+            raise ValueError("observation values stored as bits must be 0 or 1")
+        return dense, np.concatenate([np.packbits(b.astype(np.uint8), axis=1) for b in binary], 1)
+
+    def unpack(self, dense, bits):
+        obs = np.empty((len(dense), self.joint_obs_size), dtype=np.float32)
+        for (target, source), binary, packed in zip(self.dense_slices, self.binary_slices, self.bit_slices):
+            obs[:, target] = dense[:, source]
+            obs[:, binary] = np.unpackbits(bits[:, packed], axis=1, count=binary.stop - binary.start)
+        return obs
+
+    def add(self, obs, real_next_obs, actions, rewards, terminations, episode_ended):
+        rows = self.pos + np.arange(self.num_envs)
+        for row in rows.tolist():
+            self.final_obs.pop(row, None)
+        self.dense[rows], self.bits[rows] = self.pack(obs)
+        self.actions[rows], self.rewards[rows], self.terminations[rows] = actions, rewards, terminations
+        for k in np.flatnonzero(episode_ended):  # the next row holds the next episode's first observation
+            self.final_obs[int(rows[k])] = self.pack(real_next_obs[k : k + 1])
+        self.latest_next_obs[:] = real_next_obs
+        self.pos = (self.pos + self.num_envs) % self.capacity
+        self.size = min(self.size + self.num_envs, self.capacity)
+
+    def sample(self, batch_size: int, rng: np.random.Generator):
+        rows = rng.integers(0, self.size, size=batch_size)
+        obs = self.unpack(self.dense[rows], self.bits[rows])
+        next_rows = (rows + self.num_envs) % self.capacity
+        next_obs = self.unpack(self.dense[next_rows], self.bits[next_rows])
+        newest_start = (self.pos - self.num_envs) % self.capacity
+        newest = (rows >= newest_start) & (rows < newest_start + self.num_envs)
+        next_obs[newest] = self.latest_next_obs[rows[newest] % self.num_envs]
+        for i, row in enumerate(rows.tolist()):
+            if row in self.final_obs:
+                next_obs[i] = self.unpack(*self.final_obs[row])[0]
+        as_tensor = lambda array: torch.as_tensor(array, device=self.device)
+        # rewards and terminations agent-first, (n_agents, B), like the critics' outputs
+        return (as_tensor(obs), as_tensor(next_obs), as_tensor(self.actions[rows]),
+                as_tensor(self.rewards[rows]).T, as_tensor(self.terminations[rows]).T)
+
+
+def joint_actions_of(actors, obs, obs_slices):
+    """Every agent's actor on its own slice of the joint observation, concatenated: (B, joint_action)."""
+    return torch.cat([actor(obs[:, s]) for actor, s in zip(actors, obs_slices)], dim=1)
+
+
+def smoothed_target_actions(target_actions, policy_noise: float, noise_clip: float):
+    """TD3's target policy smoothing: a' = clip(pi'(o') + clip(N(0, sigma^2), -c, c), -1, 1)."""
+    noise = (torch.randn_like(target_actions) * policy_noise).clamp(-noise_clip, noise_clip)
+    return (target_actions + noise).clamp(-1.0, 1.0)
+
+
+def mathd3_target(rewards, terminations, next_q1, next_q2, next_q3, gamma: float, alpha: float):
+    """y_i = r_i + gamma * (alpha * min_{j=1,2} Q'_{i,j}(s', a') + (1 - alpha) * Q'_{i,3}(s', a')); all (n_agents, B)."""
+    return rewards + gamma * (1.0 - terminations) * (alpha * torch.min(next_q1, next_q2) + (1.0 - alpha) * next_q3)
+
+
+def clip_grad_norm_per_agent(critics: Critics, max_norm: float):
+    """Clip each agent's heads (its part of the `AgentsLinear` stacks) to `max_norm`, as separate networks
+    would be; the tank encoder that the agents' critics share is clipped to `max_norm` on its own."""
+    grads = [p.grad for layer in (critics.fc1, critics.fc2, critics.fc3) for p in layer.parameters()]
+    norms = torch.stack([g.flatten(1).pow(2).sum(1) for g in grads]).sum(0).sqrt()
+    scale = (max_norm / (norms + 1e-6)).clamp(max=1.0)
+    for g in grads:
+        g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
+    if not isinstance(critics.encoder, nn.Identity):  # MPE's identity has no parameters
+        nn.utils.clip_grad_norm_(critics.encoder.parameters(), max_norm)
+
+
+def soft_update(net: nn.Module, target: nn.Module, tau: float):
+    for param, target_param in zip(net.parameters(), target.parameters()):
+        target_param.data.mul_(1.0 - tau).add_(param.data, alpha=tau)
+
+
+@dataclass
+class Networks:
+    """What `update` trains: every agent's actor and three critics, their targets and the optimizers."""
+
+    actors: list
+    target_actors: list
+    qf1: Critics
+    qf2: Critics
+    qf1_target: Critics
+    qf2_target: Critics
+    qf3: Critics
+    qf3_target: Critics
+    actor_optimizer: torch.optim.Optimizer
+    q_optimizer: torch.optim.Optimizer
+
+
+def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_index: int):
+    """One MATHD3 update of every agent: the three critics always, actors and targets every d-th call."""
+    obs, next_obs, actions, rewards, terminations = batch
+    n_agents = len(nets.actors)
+    with torch.no_grad():
+        next_actions = smoothed_target_actions(
+            joint_actions_of(nets.target_actors, next_obs, obs_slices), args.policy_noise, args.noise_clip
+        )
+        next_actions_all = next_actions.expand(n_agents, -1, -1)
+        next_q1 = nets.qf1_target(next_obs, next_actions_all)
+        next_q2 = nets.qf2_target(next_obs, next_actions_all)
+        next_q3 = nets.qf3_target(next_obs, next_actions_all)
+        target = mathd3_target(rewards, terminations, next_q1, next_q2, next_q3, args.gamma, args.alpha)
+
+    actions_all = actions.expand(n_agents, -1, -1)
+    qf1_values, qf2_values = nets.qf1(obs, actions_all), nets.qf2(obs, actions_all)
+    qf1_loss = F.mse_loss(qf1_values, target, reduction="none").mean(1)  # per agent
+    qf2_loss = F.mse_loss(qf2_values, target, reduction="none").mean(1)
+    qf3_loss = F.mse_loss(nets.qf3(obs, actions_all), target, reduction="none").mean(1)
+    nets.q_optimizer.zero_grad()
+    (qf1_loss + qf2_loss + qf3_loss).sum().backward()
+    clip_grad_norm_per_agent(nets.qf1, args.max_grad_norm)
+    clip_grad_norm_per_agent(nets.qf2, args.max_grad_norm)
+    clip_grad_norm_per_agent(nets.qf3, args.max_grad_norm)
+    nets.q_optimizer.step()
+    metrics = {"qf1_loss": qf1_loss.detach(), "qf2_loss": qf2_loss.detach(), "qf3_loss": qf3_loss.detach(),
+               "qf1_values": qf1_values.detach().mean(1), "qf2_values": qf2_values.detach().mean(1)}
+
+    if update_index % args.policy_frequency == 0:
+        # agent i's critic 1 judges agent i's new action, the other agents' actions come from the batch
+        policy_actions = [actor(obs[:, s]) for actor, s in zip(nets.actors, obs_slices)]
+        per_agent_inputs = torch.stack([
+            torch.cat([policy_actions[k] if k == i else actions[:, s] for k, s in enumerate(action_slices)], 1)
+            for i in range(n_agents)
+        ])
+        with torch.no_grad():  # the critic is not trained here: its encoder needs no gradient
+            features = nets.qf1.encode(obs)
+        actor_loss = -nets.qf1.heads(features, per_agent_inputs).mean(1)
+        nets.actor_optimizer.zero_grad()
+        actor_loss.sum().backward()
+        for actor in nets.actors:
+            nn.utils.clip_grad_norm_(actor.parameters(), args.max_grad_norm)
+        nets.actor_optimizer.step()
+        for actor, target_actor in zip(nets.actors, nets.target_actors):
+            soft_update(actor, target_actor, args.tau)
+        soft_update(nets.qf1, nets.qf1_target, args.tau)
+        soft_update(nets.qf2, nets.qf2_target, args.tau)
+        soft_update(nets.qf3, nets.qf3_target, args.tau)
+        metrics["actor_loss"] = actor_loss.detach()
+    return metrics
+
+
+def slices_of(sizes):
+    """Consecutive slices for blocks of the given sizes: [3, 11] -> [slice(0, 3), slice(3, 14)]."""
+    ends = np.cumsum(sizes)
+    return [slice(int(end - size), int(end)) for size, end in zip(sizes, ends)]
+
+
+def check_args(args: Args):
+    for name in ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_dim", "encoder_width",
+                 "train_frequency", "policy_frequency", "eval_episodes"):
+        if getattr(args, name) <= 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
+    for name in ("learning_starts", "eval_interval", "checkpoint_interval",
+                 "exploration_noise", "policy_noise", "noise_clip"):
+        if getattr(args, name) < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    if not 0.0 <= args.alpha <= 1.0:
+        raise ValueError(f"--alpha must be in [0, 1], got {args.alpha}")
+
+
+if __name__ == "__main__":
+    # --env picks the starting defaults (the env's `train_defaults` in envs.REGISTRY); other flags still win
+    args = tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:])))
+    check_args(args)
+    run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
+
+    # TRY NOT TO MODIFY: seeding
+    random.seed(args.seed)
+    np.random.seed(args.seed)
+    torch.manual_seed(args.seed)
+    torch.backends.cudnn.deterministic = args.torch_deterministic
+    torch.set_num_threads(args.torch_threads)
+    rng = np.random.default_rng(args.seed)
+    device = torch.device("cuda" if torch.cuda.is_available() and args.cuda else "cpu")
+
+    # env setup
+    env_options = dict(reward_mode=args.reward_mode, mpe_backend=args.mpe_backend, max_cycles=args.max_cycles,
+                       scenario=args.scenario, action_mask=args.action_mask)
+    envs = make_env(args.env, args.num_envs, **env_options)
+    eval_envs = make_env(args.env, args.eval_episodes, **env_options)  # one evaluation episode per copy
+    if args.capture_video:  # one rendered copy; MPE renders through mpe2 itself
+        video_env = make_env(args.env, 1, **{**env_options, "mpe_backend": "mpe2"}, render_mode="rgb_array")
+    n_agents, layouts = envs.num_agents, envs.observation_layouts
+    obs_slices, action_slices = slices_of(envs.observation_sizes), slices_of(envs.action_sizes)
+    joint_action_size = sum(envs.action_sizes)
+    # the run folder is made only once the env exists, so a bad --env leaves nothing behind
+    writer = SummaryWriter(f"runs/{run_name}")
+    writer.add_text(
+        "hyperparameters",
+        "|param|value|\n|-|-|\n%s" % ("\n".join([f"|{key}|{value}|" for key, value in vars(args).items()])),
+    )
+
+    def make_actor(j):
+        return Actor(envs.observation_sizes[j], envs.action_sizes[j], args.hidden_dim, layouts[j],
+                     args.encoder_width).to(device)
+
+    def make_critics():
+        return Critics(n_agents, envs.observation_sizes, joint_action_size, args.hidden_dim, layouts[0],
+                       args.encoder_width).to(device)
+
+    actors = [make_actor(j) for j in range(n_agents)]
+    target_actors = [make_actor(j) for j in range(n_agents)]
+    for actor, target_actor in zip(actors, target_actors):
+        target_actor.load_state_dict(actor.state_dict())
+    qf1, qf2, qf1_target, qf2_target = make_critics(), make_critics(), make_critics(), make_critics()
+    qf1_target.load_state_dict(qf1.state_dict())
+    qf2_target.load_state_dict(qf2.state_dict())
+    qf3, qf3_target = make_critics(), make_critics()
+    qf3_target.load_state_dict(qf3.state_dict())
+    # one Adam over all agents' parameters is the same as one Adam per agent (Adam is per-parameter)
+    nets = Networks(
+        actors, target_actors, qf1, qf2, qf1_target, qf2_target, qf3, qf3_target,
+        actor_optimizer=torch.optim.Adam([p for actor in actors for p in actor.parameters()], lr=args.actor_learning_rate),
+        q_optimizer=torch.optim.Adam([p for qf in (qf1, qf2, qf3) for p in qf.parameters()], lr=args.critic_learning_rate),
+    )
+    policy = policy_from_actors(actors, device)
+
+    def save_model(path):  # the final model (--save-model) and the periodic checkpoints
+        save_checkpoint(path, "mathd3", args, envs, actors, qf1, {
+            "actors": [actor.state_dict() for actor in actors], "qf1": qf1.state_dict(), "qf2": qf2.state_dict(),
+            "qf3": qf3.state_dict(),
+        })
+
+    binary_sizes = [int(np.prod(layout.image_shape)) if layout else 0 for layout in layouts]
+    rb = ReplayBuffer(args.buffer_size, envs.observation_sizes, binary_sizes, joint_action_size, n_agents,
+                      args.num_envs, device)
+    start_time = time.time()
+    recent_returns = deque(maxlen=100)
+    update_index, steps_since_update, next_log_step, next_eval_step = 0, 0, args.log_interval, args.eval_interval
+    next_checkpoint_step = args.checkpoint_interval
+
+    # TRY NOT TO MODIFY: start the game
+    obs = envs.reset(seed=args.seed)
+    for global_step in range(0, args.total_timesteps, args.num_envs):
+        steps_done = global_step + args.num_envs  # env steps once this iteration's step is taken
+        # ALGO LOGIC: put action logic here
+        joint_obs = np.concatenate(obs, 1)
+        if global_step < args.learning_starts:
+            actions = rng.uniform(-1.0, 1.0, size=(args.num_envs, joint_action_size)).astype(np.float32)
+        else:
+            with torch.no_grad():
+                actions = joint_actions_of(actors, torch.as_tensor(joint_obs, device=device), obs_slices)
+                actions = (actions + torch.randn_like(actions) * args.exploration_noise).clamp(-1.0, 1.0)
+                actions = actions.cpu().numpy()
+
+        # TRY NOT TO MODIFY: execute the game and log data.
+        next_obs, rewards, terminations, truncations, infos = envs.step([actions[:, s] for s in action_slices])
+        if "episodes" in infos:  # the mean of the episodes that ended at this step (one per env copy at most)
+            episodes = infos["episodes"]
+            recent_returns.extend(episodes.team_return)
+            writer.add_scalar("charts/episodic_return", episodes.team_return.mean(), global_step)
+            writer.add_scalar("charts/episodic_length", episodes.length.mean(), global_step)
+            for j, agent in enumerate(envs.agents):
+                writer.add_scalar(f"charts/episodic_return/{agent}", episodes.agent_returns[:, j].mean(), global_step)
+
+        # TRY NOT TO MODIFY: save data to replay buffer: the executed actions (after any action mask) and
+        # the real next observation (the last one of an episode that ended, not the next episode's first)
+        rb.add(joint_obs, np.concatenate(infos["real_next_observations"], 1), np.concatenate(infos["executed_actions"], 1),
+               rewards, terminations, episode_ended=np.all(terminations | truncations, axis=1))
+        obs = next_obs
+
+        # ALGO LOGIC: training.
+        if steps_done > args.learning_starts:
+            steps_since_update += args.num_envs
+            while steps_since_update >= args.train_frequency:
+                steps_since_update -= args.train_frequency
+                metrics = update(rb.sample(args.batch_size, rng), nets, obs_slices, action_slices, args, update_index)
+                update_index += 1
+                if update_index % 10 == 1:  # every 10th update from the first: small event files, smooth curves
+                    for key, values in metrics.items():
+                        writer.add_scalar(f"losses/{key}", values.mean().item(), global_step)
+                        for j, agent in enumerate(envs.agents):
+                            writer.add_scalar(f"losses/{key}/{agent}", values[j].item(), global_step)
+                    writer.add_scalar("charts/SPS", int(global_step / (time.time() - start_time)), global_step)
+
+        if args.eval_interval and steps_done >= next_eval_step:
+            next_eval_step += args.eval_interval
+            # the same start states at every evaluation (seed + 10,000), so evaluations compare policies only
+            eval_return = rollout(policy, eval_envs, seed=args.seed + 10_000).team_return.mean()
+            writer.add_scalar("eval/episodic_return", eval_return, global_step)
+            if args.capture_video:
+                frames = []
+                rollout(policy, video_env, seed=args.seed + 10_000, on_step=lambda env: frames.append(env.render()))
+                save_video(frames, f"runs/{run_name}/videos/step_{steps_done}.gif", writer, "eval/video", global_step)
+        if args.checkpoint_interval and steps_done >= next_checkpoint_step:
+            next_checkpoint_step += args.checkpoint_interval
+            os.makedirs(f"runs/{run_name}/checkpoints", exist_ok=True)
+            save_model(f"runs/{run_name}/checkpoints/step_{steps_done}.cleanrl_model")
+        if steps_done >= next_log_step:
+            next_log_step += args.log_interval
+            recent = np.mean(recent_returns) if recent_returns else float("nan")
+            print(f"step {steps_done:>9,}/{args.total_timesteps:,}  "
+                  f"SPS {int(global_step / (time.time() - start_time)):>6}  return(last 100 ep) {recent:9.2f}", flush=True)
+
+    if args.save_model:
+        model_path = f"runs/{run_name}/{args.exp_name}.cleanrl_model"
+        save_model(model_path)
+        print(f"model saved to {model_path}")
+
+    envs.close()
+    eval_envs.close()
+    writer.close()
