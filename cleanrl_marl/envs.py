@@ -61,12 +61,13 @@ class EnvSpec:
 
 
 # Tank (paper Sec. 6.2): lr 5e-4, gamma 0.95, batch 512, 2x128 heads, 120,000 steps, 20 evaluation
-# episodes every 5,000 steps. The rest (buffer, warm-up, update interval, noise) is chosen by
-# measurement: docs/matd3.md#tank.
+# episodes every 5,000 steps. The rest (buffer, warm-up, update interval, noise, threads) is chosen
+# by measurement: docs/matd3.md#tank.
 TANK_TRAIN_DEFAULTS = {
     "total_timesteps": 120_000, "actor_learning_rate": 5e-4, "critic_learning_rate": 5e-4,
     "batch_size": 512, "hidden_dim": 128, "buffer_size": 120_000, "learning_starts": 5_000,
     "train_frequency": 40, "exploration_noise": 0.3, "eval_interval": 5_000, "eval_episodes": 20,
+    "torch_threads": 2,
 }
 
 REGISTRY: dict[str, EnvSpec] = {

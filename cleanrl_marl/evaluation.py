@@ -214,8 +214,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=10, help="number of evaluation episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the evaluation envs")
     args = parser.parse_args(argv)
-    returns = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed).team_return
+    episodes = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed)
+    returns = episodes.team_return
     print(f"{len(returns)} episodes: mean team return {np.mean(returns):.2f} +- {np.std(returns):.2f} (std)")
+    winners = [outcome["winner"] for outcome in episodes.outcomes if outcome is not None]
+    if any(winner is not None for winner in winners):  # tank battle: who won each episode
+        counts = {name: winners.count(name) for name in sorted({w for w in winners if w is not None})}
+        print("outcomes: " + ", ".join(f"{name} {count}" for name, count in counts.items())
+              + f" (of {len(winners)} episodes)")
 
 
 if __name__ == "__main__":

@@ -73,6 +73,8 @@ class Args:
     """tank ids: the width of the encoder's unit-feature MLP (2 layers) and of its image CNN's output"""
     max_grad_norm: float = 0.5
     """the gradient norm clip of each agent's actor and critics"""
+    actor_regularization: float = 0.0
+    """weight of openai/maddpg's penalty on the actors' squared pre-tanh outputs (keeps tanh out of saturation)"""
     exploration_noise: float = 0.1
     """the standard deviation of the Gaussian exploration noise (in units of half the action range)"""
     learning_starts: int = 25_600
@@ -142,10 +144,13 @@ class Actor(nn.Module):
         self.fc2 = nn.Linear(hidden_dim, hidden_dim)
         self.fc_mu = nn.Linear(hidden_dim, action_size)
 
-    def forward(self, x):
+    def pre_activation(self, x):
         x = F.relu(self.fc1(self.encoder(x)))
         x = F.relu(self.fc2(x))
-        return torch.tanh(self.fc_mu(x))
+        return self.fc_mu(x)
+
+    def forward(self, x):
+        return torch.tanh(self.pre_activation(x))
 
 
 class AgentsLinear(nn.Module):
@@ -355,7 +360,8 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
 
     if update_index % args.policy_frequency == 0:
         # agent i's critic 1 judges agent i's new action, the other agents' actions come from the batch
-        policy_actions = [actor(obs[:, s]) for actor, s in zip(nets.actors, obs_slices)]
+        pre_activations = [actor.pre_activation(obs[:, s]) for actor, s in zip(nets.actors, obs_slices)]
+        policy_actions = [torch.tanh(pre) for pre in pre_activations]
         per_agent_inputs = torch.stack([
             torch.cat([policy_actions[k] if k == i else actions[:, s] for k, s in enumerate(action_slices)], 1)
             for i in range(n_agents)
@@ -363,6 +369,8 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
         with torch.no_grad():  # the critic is not trained here: its encoder needs no gradient
             features = nets.qf1.encode(obs)
         actor_loss = -nets.qf1.heads(features, per_agent_inputs).mean(1)
+        if args.actor_regularization:  # openai/maddpg's 1e-3 * mean(pre-tanh output^2), per agent
+            actor_loss = actor_loss + args.actor_regularization * torch.stack([pre.pow(2).mean() for pre in pre_activations])
         nets.actor_optimizer.zero_grad()
         actor_loss.sum().backward()
         for actor in nets.actors:
@@ -388,7 +396,7 @@ def check_args(args: Args):
                  "train_frequency", "policy_frequency", "eval_episodes"):
         if getattr(args, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
-    for name in ("learning_starts", "eval_interval", "checkpoint_interval",
+    for name in ("learning_starts", "eval_interval", "actor_regularization", "checkpoint_interval",
                  "exploration_noise", "policy_noise", "noise_clip"):
         if getattr(args, name) < 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")

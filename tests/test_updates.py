@@ -175,3 +175,28 @@ def test_tank_critics_encode_every_tank_with_one_encoder_and_see_every_action():
         actions[:, :, 8] = 1.0  # the last tank's shoot action changes every agent's Q
         assert (critics(joint, actions) != base).all()
     assert base.shape == (3, 2)
+
+
+@pytest.mark.parametrize("script", [maddpg, matd3])
+def test_actor_regularization_pulls_pre_tanh_outputs_toward_zero(script):
+    """With a flat critic (zero heads) only openai/maddpg's penalty moves the actors, toward smaller pre-tanh outputs."""
+    sgd = lambda params: torch.optim.SGD(params, lr=0.1)
+    for weight in (0.0, 1e-1):
+        args, nets = make_nets(script, twin=script is not maddpg, optimizer=sgd)
+        args.actor_regularization, args.policy_frequency = weight, 1
+        critics = [nets.qf] if script is maddpg else [nets.qf1, nets.qf2]
+        with torch.no_grad():
+            for critic in critics:
+                for layer in (critic.fc1, critic.fc2, critic.fc3):
+                    layer.weight.zero_(), layer.bias.zero_()
+        obs = make_batch(0)[0]
+        before = [actor.pre_activation(obs[:, s]).abs().mean().item()
+                  for actor, s in zip(nets.actors, script.slices_of(OBS_SIZES))]
+        actor_before = flat(nets.actors)
+        script.update(make_batch(0), nets, script.slices_of(OBS_SIZES), script.slices_of(ACTION_SIZES), args, 0)
+        after = [actor.pre_activation(obs[:, s]).abs().mean().item()
+                 for actor, s in zip(nets.actors, script.slices_of(OBS_SIZES))]
+        if weight == 0.0:
+            assert torch.equal(actor_before, flat(nets.actors)), "a flat critic gives the actors no gradient"
+        else:
+            assert all(a < b for a, b in zip(after, before))
