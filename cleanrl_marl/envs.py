@@ -67,7 +67,7 @@ TANK_TRAIN_DEFAULTS = {
     "total_timesteps": 120_000, "actor_learning_rate": 5e-4, "critic_learning_rate": 5e-4,
     "batch_size": 512, "hidden_dim": 128, "buffer_size": 120_000, "learning_starts": 5_000,
     "train_frequency": 40, "exploration_noise": 0.3, "eval_interval": 5_000, "eval_episodes": 20,
-    "torch_threads": 2,
+    "actor_regularization": 1e-3, "torch_threads": 2,
 }
 
 REGISTRY: dict[str, EnvSpec] = {
