@@ -22,11 +22,13 @@ def bot_against_random(difficulty: str, episodes: int) -> tuple[dict[str, int], 
         env = battle_v0.parallel_env(bot_difficulty=difficulty)
         env.reset(seed=seed)
         rng = np.random.default_rng(seed)
+        steps = 0
         while env.agents:
-            env.step({agent: rng.uniform(-1, 1, 3).astype(np.float32) for agent in env.agents})
-        winner = env.game.winner  # team id (blue = 1), -1 for a draw
-        outcomes["draws" if winner == -1 else "bot wins" if winner == 1 else "bot loses"] += 1
-        lengths.append(env.game.step_count)
+            _, _, _, _, infos = env.step({agent: rng.uniform(-1, 1, 3).astype(np.float32) for agent in env.agents})
+            steps += 1
+        winner = next(iter(infos.values()))["outcome"]["winner"]  # the last step's outcome info
+        outcomes["draws" if winner == "draw" else "bot wins" if winner == "blue" else "bot loses"] += 1
+        lengths.append(steps)
         env.close()
     return outcomes, float(np.mean(lengths))
 

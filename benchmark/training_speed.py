@@ -91,7 +91,8 @@ def whole_run(script, steps, num_envs, backend, threads, root=ROOT):
     out = subprocess.run(command, capture_output=True, text=True, cwd="/tmp", check=True, env=environment).stdout
     wall = time.perf_counter() - start
     sps = int(re.findall(r"SPS\s+(\d+)", out)[-1])
-    return sps, wall
+    final_return = float(re.findall(r"return\(last 100 ep\)\s+(-?[\d.]+)", out)[-1])
+    return sps, wall, final_return
 
 
 def main():
@@ -108,16 +109,18 @@ def main():
     if args.skip_runs:
         return
     print(f"\n## Whole runs on simple_spread, {args.steps:,} env steps (warm-up 25,600 included), 1 torch thread\n")
-    print("| script | backend | num_envs | SPS | wall s |" + (" reference wall s | ratio |" if args.reference else ""))
-    print("|---|---|---|---|---|" + ("---|---|" if args.reference else ""))
+    print("| script | backend | num_envs | SPS | wall s | return (last 100 ep) |"
+          + (" reference wall s | ratio | reference return |" if args.reference else ""))
+    print("|---|---|---|---|---|---|" + ("---|---|---|" if args.reference else ""))
     for config in args.configs:
         backend, num_envs = config.split(":")
         for script in args.scripts:
-            sps, wall = whole_run(script, args.steps, int(num_envs), backend, threads=1)
-            row = f"| {script} | {backend} | {num_envs} | {sps} | {wall:.1f} |"
-            if args.reference:
-                _, reference_wall = whole_run(script, args.steps, int(num_envs), backend, 1, root=args.reference)
-                row += f" {reference_wall:.1f} | {wall / reference_wall:.2f} |"
+            sps, wall, final = whole_run(script, args.steps, int(num_envs), backend, threads=1)
+            row = f"| {script} | {backend} | {num_envs} | {sps} | {wall:.1f} | {final:.2f} |"
+            if args.reference:  # same seed, same schedule: the returns must agree too
+                _, reference_wall, reference_final = whole_run(script, args.steps, int(num_envs), backend, 1,
+                                                               root=args.reference)
+                row += f" {reference_wall:.1f} | {wall / reference_wall:.2f} | {reference_final:.2f} |"
             print(row, flush=True)
 
 

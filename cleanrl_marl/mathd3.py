@@ -236,9 +236,13 @@ class ReplayBuffer:
         self.terminations = np.zeros((capacity, n_agents), dtype=np.float32)
         self.latest_next_obs = np.zeros((num_envs, self.joint_obs_size), dtype=np.float32)
         self.final_obs = {}  # row -> packed real last observation of an episode that ended there
+        self.has_final_obs = np.zeros(capacity, dtype=bool)
+        self.has_bits = bits > 0  # MPE: no binary parts, the dense rows are the observations
 
     def pack(self, obs):
         """Joint observations (N, joint_obs) -> (dense floats, packed bits); refuses non-binary image values."""
+        if not self.has_bits:
+            return obs, self.bits[: len(obs)]
         dense = np.concatenate([obs[:, source] for source, _ in self.dense_slices], 1)
         binary = [obs[:, s] for s in self.binary_slices]
         if not all(((b == 0.0) | (b == 1.0)).all() for b in binary):
@@ -246,6 +250,8 @@ class ReplayBuffer:
         return dense, np.concatenate([np.packbits(b.astype(np.uint8), axis=1) for b in binary], 1)
 
     def unpack(self, dense, bits):
+        if not self.has_bits:
+            return dense
         obs = np.empty((len(dense), self.joint_obs_size), dtype=np.float32)
         for (target, source), binary, packed in zip(self.dense_slices, self.binary_slices, self.bit_slices):
             obs[:, target] = dense[:, source]
@@ -254,8 +260,9 @@ class ReplayBuffer:
 
     def add(self, obs, real_next_obs, actions, rewards, terminations, episode_ended):
         rows = self.pos + np.arange(self.num_envs)
-        for row in rows.tolist():
-            self.final_obs.pop(row, None)
+        for row in rows[self.has_final_obs[rows]].tolist():
+            del self.final_obs[row]
+        self.has_final_obs[rows] = episode_ended
         self.dense[rows], self.bits[rows] = self.pack(obs)
         self.actions[rows], self.rewards[rows], self.terminations[rows] = actions, rewards, terminations
         for k in np.flatnonzero(episode_ended):  # the next row holds the next episode's first observation
@@ -272,9 +279,10 @@ class ReplayBuffer:
         newest_start = (self.pos - self.num_envs) % self.capacity
         newest = (rows >= newest_start) & (rows < newest_start + self.num_envs)
         next_obs[newest] = self.latest_next_obs[rows[newest] % self.num_envs]
-        for i, row in enumerate(rows.tolist()):
-            if row in self.final_obs:
-                next_obs[i] = self.unpack(*self.final_obs[row])[0]
+        ended = np.flatnonzero(self.has_final_obs[rows])
+        if len(ended):
+            finals = [self.final_obs[row] for row in rows[ended].tolist()]
+            next_obs[ended] = self.unpack(np.concatenate([d for d, _ in finals]), np.concatenate([b for _, b in finals]))
         as_tensor = lambda array: torch.as_tensor(array, device=self.device)
         # rewards and terminations agent-first, (n_agents, B), like the critics' outputs
         return (as_tensor(obs), as_tensor(next_obs), as_tensor(self.actions[rows]),

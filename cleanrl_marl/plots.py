@@ -402,7 +402,8 @@ def draw_figure(bands: Mapping[str, Mapping[str, Band]], out_stem: str | Path, t
         ax.legend(fontsize="small")
     for ax in axes.flat[len(bands):]:
         ax.set_visible(False)
-    figure.suptitle(f"{title}: mean and {CONFIDENCE:.0%} CI over runs")
+    # wrapped: one panel is narrower than the title
+    figure.suptitle(f"{title}: mean and {CONFIDENCE:.0%} CI over runs", wrap=True, fontsize="medium")
     figure.tight_layout()
     out_stem = Path(out_stem)
     out_stem.parent.mkdir(parents=True, exist_ok=True)
