@@ -28,7 +28,7 @@ class Args:
     torch_deterministic: bool = True
     """if toggled, `torch.backends.cudnn.deterministic=True`"""
     torch_threads: int = 1
-    """number of CPU threads torch may use (1 is fastest for these small networks on 2 cores)"""
+    """number of CPU threads torch may use (2 cores: 1 is fastest for the MPE networks, 2 for tank's encoders)"""
     cuda: bool = False
     """if toggled, cuda will be enabled (if available)"""
     save_model: bool = False
