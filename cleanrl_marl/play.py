@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -30,10 +31,11 @@ TASKS = {"tank_scoring": "scoring", "tank_battle": "battle"}
 TEAMS = ("red", "blue")
 
 
-def checkpoint_policy_factory(checkpoint: Checkpoint) -> Callable[[str, Any, Any], Callable[[np.ndarray], np.ndarray]]:
+def checkpoint_policy_factory(checkpoint: Checkpoint, name: str = "checkpoint") -> Callable[[str, Any, Any], Any]:
     """A tank.play policy factory: tank k of a team is driven by the checkpoint's actor k.
 
     Observations are team-relative (friendly units first), so a team trained as red can drive blue.
+    ``name`` is what the window's legend and the records call this driver.
     """
 
     def factory(agent: str, observation_space: Any, action_space: Any) -> Callable[[np.ndarray], np.ndarray]:
@@ -52,6 +54,8 @@ def checkpoint_policy_factory(checkpoint: Checkpoint) -> Callable[[str, Any, Any
 
         return policy
 
+    # tank.play labels a factory "module:qualname": make that say which checkpoint drives the team
+    factory.__module__, factory.__qualname__ = "cleanrl_marl.play", name
     return factory
 
 
@@ -89,11 +93,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as error:
         parser.error(str(error))
     if args.mode == "pvai":
-        ai_team = TEAMS[1 - TEAMS.index(args.human_team)]
-        mode_argv, factories = ["--mode", "pvb", "--human-team", args.human_team], {ai_team: checkpoints[0]}
+        mode_argv, teams = ["--mode", "pvb", "--human-team", args.human_team], [TEAMS[1 - TEAMS.index(args.human_team)]]
     else:
-        mode_argv, factories = ["--mode", "bvb"], dict(zip(TEAMS, checkpoints))
-    policy_factories = {team: checkpoint_policy_factory(checkpoint) for team, checkpoint in factories.items()}
+        mode_argv, teams = ["--mode", "bvb"], TEAMS[: len(checkpoints)]
+    policy_factories = {
+        team: checkpoint_policy_factory(checkpoint, f"{checkpoint.info['algorithm']} {Path(path).name}")
+        for team, checkpoint, path in zip(teams, checkpoints, args.checkpoints)
+    }
     return tank_play.main([*_tank_argv(checkpoints[0]), *mode_argv, *tank_options], policy_factories=policy_factories)
 
 
