@@ -66,14 +66,15 @@ def test_episodes_auto_reset_after_25_steps_with_real_final_observation(backend)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
     for step in range(1, 26):
-        obs, rewards, terminations, truncations, infos = envs.step(random_actions(envs, rng))
+        actions = random_actions(envs, rng)
+        obs, rewards, terminations, truncations, infos = envs.step(actions)
         assert ("episodes" in infos) == (step == 25)
     assert truncations.all() and not terminations.any()
     episodes = infos["episodes"]
     assert episodes.length.tolist() == [25, 25]
     # after the reset the returned observation is a new episode's, the final one is kept apart
     assert not np.allclose(infos["real_next_observations"][0], obs[0])
-    assert infos["executed_actions"] is not None
+    assert infos["executed_actions"] is actions  # no action mask on MPE: executed as given
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -1,0 +1,128 @@
+"""Two diagnostics behind docs/matd3.md#tank and docs/results.md's tank section.
+
+    python benchmark/tank_diagnostics.py actions CHECKPOINT      # is the actor saturated / state-dependent?
+    python benchmark/tank_diagnostics.py critic [--lr 5e-4] [--no-image] [--updates 1200]
+
+``actions``: the checkpoint's deterministic actions on the 20 evaluation start states (seed
+10,000): mean |move_x|, |move_y|, and for agent 0 the nearest point's relative position beside
+its action (a saturated actor gives the same action everywhere).
+
+``critic``: can MATD3's critic learn which way is good from uniformly random data? 20,000
+random transitions (8 copies x 2,500 steps), then critic-only updates at batch 512 (the targets
+use random next actions, i.e. the random policy's values). Every 400 updates, on 512 held-out
+buffer states: how often agent 0's Q is highest for the pure direction toward the nearest point
+(chance: 0.25), and that direction's Q advantage over the mean of the four.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+from cleanrl_marl import matd3
+from cleanrl_marl.envs import make_env
+from cleanrl_marl.evaluation import load_checkpoint, make_eval_env
+
+DIRECTIONS = torch.tensor([[0.0, 1.0], [1.0, 0.0], [0.0, -1.0], [-1.0, 0.0]])  # up, right, down, left
+
+
+def nearest_point_direction(obs: np.ndarray, layout) -> tuple[np.ndarray, np.ndarray]:
+    """(relative (row, col) of the nearest point, index into DIRECTIONS of the way toward it)."""
+    features, _ = layout.split(obs)
+    first = layout.slot_offset("points") // features.shape[-1]
+    relative = features[:, first:, 4:6]
+    near = relative[np.arange(len(obs)), np.abs(relative).sum(-1).argmin(1)]
+    horizontal = np.abs(near[:, 1]) >= np.abs(near[:, 0])
+    return near, np.where(horizontal, np.where(near[:, 1] > 0, 1, 3), np.where(near[:, 0] < 0, 0, 2))
+
+
+def show_actions(path: str) -> None:
+    checkpoint = load_checkpoint(path)
+    envs = make_eval_env(checkpoint, 20)
+    obs = envs.reset(seed=10_000)
+    actions = checkpoint.policy()(obs)
+    moves = np.abs(np.concatenate(actions)[:, :2])
+    print(f"mean |move_x| {moves[:, 0].mean():.2f}, |move_y| {moves[:, 1].mean():.2f}")
+    near, _ = nearest_point_direction(obs[0], envs.observation_layouts[0])
+    print("agent 0: nearest point (rel_row, rel_col) -> action (move_x, move_y); move_y > 0 is up")
+    for k in range(6):
+        print(f"  {np.round(near[k], 2)} -> {np.round(actions[0][k, :2], 2)}")
+
+
+def check_critic(lr: float, zero_image: bool, updates: int) -> None:
+    rng = np.random.default_rng(0)
+    torch.manual_seed(0)
+    envs = make_env("tank_scoring", 8)
+    n, layout, joint_action = envs.num_agents, envs.observation_layouts[0], sum(envs.action_sizes)
+    image_size = int(np.prod(layout.image_shape))
+    buffer = matd3.ReplayBuffer(40_000, envs.observation_sizes, [image_size] * n, joint_action, n, 8, "cpu")
+    obs = envs.reset(seed=0)
+    for _ in range(2_500):
+        actions = rng.uniform(-1, 1, (8, joint_action)).astype(np.float32)
+        next_obs, rewards, terminations, truncations, infos = envs.step(np.split(actions, n, axis=1))
+        buffer.add(np.concatenate(obs, 1), np.concatenate(infos["real_next_observations"], 1),
+                   np.concatenate(infos["executed_actions"], 1), rewards, terminations,
+                   episode_ended=np.all(terminations | truncations, axis=1))
+        obs = next_obs
+
+    size = envs.observation_sizes[0]
+
+    def prepare(joint_obs):
+        if zero_image:
+            joint_obs = joint_obs.clone().view(len(joint_obs), n, size)
+            joint_obs[:, :, layout.n_features:] = 0.0
+            joint_obs = joint_obs.view(len(joint_obs), -1)
+        return joint_obs
+
+    def make():
+        return matd3.Critics(n, envs.observation_sizes, joint_action, 128, layout, 64)
+
+    critic, target = make(), make()
+    target.load_state_dict(critic.state_dict())
+    optimizer = torch.optim.Adam(critic.parameters(), lr=lr)
+    probe = prepare(buffer.sample(512, np.random.default_rng(99))[0])
+    _, good = nearest_point_direction(probe[:, :size].numpy(), layout)
+    for update in range(updates + 1):
+        o, next_o, a, r, done = buffer.sample(512, rng)
+        with torch.no_grad():
+            random_next = (torch.rand(512, joint_action) * 2 - 1).expand(n, -1, -1)
+            y = r + 0.95 * (1 - done) * target(prepare(next_o), random_next)
+        loss = ((critic(prepare(o), a.expand(n, -1, -1)) - y) ** 2).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        matd3.soft_update(critic, target, 0.01)
+        if update % 400 == 0:
+            with torch.no_grad():
+                features, q = critic.encode(probe), []
+                for direction in DIRECTIONS:
+                    joint = torch.zeros(n, 512, joint_action)
+                    joint[:, :, :2] = direction  # agent 0's move; the others stand still
+                    q.append(critic.heads(features, joint)[0])
+            q = torch.stack(q, 1).numpy()
+            accuracy = (q.argmax(1) == good).mean()
+            advantage = (q[np.arange(512), good] - q.mean(1)).mean()
+            print(f"update {update:5d}: loss {loss.item():.4f}, best direction right {accuracy:.2f}, "
+                  f"its advantage {advantage:.3f}", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    actions = commands.add_parser("actions", help="the checkpoint's actions on the evaluation start states")
+    actions.add_argument("checkpoint")
+    critic = commands.add_parser("critic", help="offline critic learning check on random data")
+    critic.add_argument("--lr", type=float, default=5e-4)
+    critic.add_argument("--no-image", action="store_true", help="zero the image part of every observation")
+    critic.add_argument("--updates", type=int, default=1200)
+    args = parser.parse_args()
+    if args.command == "actions":
+        show_actions(args.checkpoint)
+    else:
+        check_critic(args.lr, args.no_image, args.updates)
+
+
+if __name__ == "__main__":
+    main()
