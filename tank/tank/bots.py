@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+from operator import itemgetter
+
 import numpy as np
 
 from .game import COL_STEP, DOWN, LEFT, RIGHT, ROW_STEP, UP, Game, Tank
@@ -112,6 +114,6 @@ def _enemy_in_line(game: Game, tank: Tank, enemies: list[tuple[int, int]]) -> in
                 return RIGHT if c > tank.col else LEFT
         elif c == tank.col:
             lo, hi = sorted((r, tank.row))
-            if not any([row[c] for row in game.terrain_rows[lo + 1 : hi]]):
+            if not any(map(itemgetter(c), game.terrain_rows[lo + 1 : hi])):  # column c, lazily: stops at a wall
                 return DOWN if r > tank.row else UP
     return None

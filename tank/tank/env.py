@@ -266,13 +266,13 @@ class TankEnv(ParallelEnv):
             stacked = None  # ragged: find the culprit below
         if (
             stacked is None
-            or stacked.dtype.kind not in _REAL_KINDS
+            or (stacked.dtype is not _FLOAT32 and stacked.dtype.kind not in _REAL_KINDS)  # float32: the usual case
             or stacked.shape != (len(agents), *ACTION_SHAPE)
             or not _within_unit_box(stacked)
         ):
             for agent in agents:
                 self.check_action(agent, actions[agent])
-        return stacked.astype(np.float32, copy=False)
+        return stacked if stacked.dtype is _FLOAT32 else stacked.astype(np.float32)
 
     @staticmethod
     def check_action(agent: str, action: Any) -> None:
@@ -337,6 +337,7 @@ class TankEnv(ParallelEnv):
 
 
 _REAL_KINDS = "fiu"  # numpy dtype kinds of real numbers: float, signed and unsigned integer
+_FLOAT32 = np.dtype(np.float32)  # the actions' dtype; an identity test is the cheapest dtype check
 
 
 def _within_unit_box(values: np.ndarray) -> bool:

@@ -18,7 +18,9 @@ sees them (``views``), which the observations slice (see :mod:`tank.observation`
 
 Copies (``copy.deepcopy``, pickle) must step exactly like the original, so no attribute
 is a numpy view of another: a copy would turn the view into an array of its own and the
-two would drift apart. Flat or partial views are made where they are used, never stored.
+two would drift apart. Flat or partial views are made where they are used, never stored
+(``views.ravel()``, not ``reshape(-1)``: on a C-contiguous array both return a view, and
+ravel is about four times cheaper, which counts in code that runs every step).
 """
 
 from __future__ import annotations
@@ -136,7 +138,7 @@ class Game:
         self._base_tiles = {where for where in scenario.bases if where is not None}
         self._padded_width = self.width + 2 * pad
         size = (self.height + 2 * pad) * self._padded_width  # cells per layer
-        # flat offsets of team t's (unit or bullet) layer in (red view, blue view) of views.reshape(-1)
+        # flat offsets of team t's (unit or bullet) layer in (red view, blue view) of views.ravel()
         self._unit_offsets = [((UNIT_LAYER + t) * size, (N_LAYERS + UNIT_LAYER + 1 - t) * size) for t in (0, 1)]
         self._bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
         self._tank_teams = [team for team in (0, 1) for _ in scenario.spawns[team]]  # team of tanks[i]
@@ -330,7 +332,7 @@ class Game:
 
     def _move(self, live: list[Tank], actions: list) -> None:
         claims: dict[tuple[int, int], Tank | None] = {}  # tile -> the one tank that wants it, None if contested
-        flat, width, p = self.views.reshape(-1), self._padded_width, self.pad  # one int index per cell write
+        flat, width, p = self.views.ravel(), self._padded_width, self.pad  # one int index per cell write
         for tank in live:
             move_x, move_y, _ = actions[tank.index]
             direction = action_direction(move_x, move_y)
@@ -503,8 +505,8 @@ class Game:
 
     def _update_bullet_layers(self) -> None:
         # bullets move every step, so their layers are redrawn (inline: this runs every step)
-        # cells are flat indices of (red view, blue view) in views.reshape(-1)
-        flat, p, width, offsets = self.views.reshape(-1), self.pad, self._padded_width, self._bullet_offsets
+        # cells are flat indices of (red view, blue view) in views.ravel()
+        flat, p, width, offsets = self.views.ravel(), self.pad, self._padded_width, self._bullet_offsets
         for red_cell, blue_cell in self._bullet_cells:
             flat[red_cell] = flat[blue_cell] = 0.0
         cells = []
@@ -527,13 +529,12 @@ class Game:
     def _check_outcome(self) -> None:
         rules, rewards = self.rules, self._rewards
         if len(self.teams_present) == 2:
-            reasons = [self._loss_reason(0), self._loss_reason(1)]
-            lost = [reason is not None for reason in reasons]
-            if lost[0] or lost[1]:
+            red_lost, blue_lost = self._loss_reason(0), self._loss_reason(1)  # a reason (truthy) or None
+            if red_lost or blue_lost:
                 self.over = True
-                self.winner = -1 if lost[0] and lost[1] else (1 if lost[0] else 0)
+                self.winner = -1 if red_lost and blue_lost else (1 if red_lost else 0)
                 # both lost at once: a base destroyed is the one named
-                self.end_reason = "base_destroyed" if "base_destroyed" in reasons else "tanks_destroyed"
+                self.end_reason = "base_destroyed" if "base_destroyed" in (red_lost, blue_lost) else "tanks_destroyed"
             elif self.step_count >= self.max_steps:
                 self.winner = -1  # time is up: a draw
             if self.winner is not None:

@@ -115,6 +115,7 @@ class ObservationBuilder:
         self._zero_row = self._point_row + self.n_points
         self._table = np.zeros((self._zero_row + 1, SLOT_WIDTH), dtype=np.float32)
         self._slot_rows = np.stack([self._slot_rows_of(i) for i in range(self.n_tanks)])
+        self._n_tank_values = self.n_tanks * SLOT_WIDTH  # table rows 0 .. n_tanks - 1, flattened
         self._inv_row = 1.0 / max(scenario.height - 1, 1)
         self._inv_col = 1.0 / max(scenario.width - 1, 1)
         # per observer list: (table rows of its slots, whether any slot is always empty)
@@ -161,7 +162,9 @@ class ObservationBuilder:
             else:
                 values += _ZERO_SLOT
                 alive = False
-        table[: self.n_tanks].reshape(-1)[:] = values  # a view made here: a stored one would not survive a copy
+        # the tank rows lead the table: fill them through a flat view made here (a stored view
+        # would not survive a copy; ravel() is the cheapest way to make one)
+        table.ravel()[: self._n_tank_values] = values
         if game.bases:
             base_hp = [base.hp for base in game.bases]  # bases never move: their rows change with HP only
             if base_hp != self._base_hp:
@@ -191,9 +194,9 @@ class ObservationBuilder:
             cached = self._rows_cache[key] = (rows, bool((rows == self._zero_row).any()))
         rows, has_empty_slot = cached
         k, n_features = len(indices), self._n_features
-        out = np.empty((k, self._size), dtype=np.float32)
-        features = out[:, :n_features].reshape(k, self._n_slots, SLOT_WIDTH)  # a view into out
-        self._table.take(rows, axis=0, out=features, mode="clip")  # rows are valid; "clip" avoids a buffer
+        # the slots are worked on in a small array of their own and then copied into ``out``:
+        # numpy is faster on a fresh contiguous array than on strided views of ``out``
+        features = self._table.take(rows, axis=0)  # (k, n_slots, SLOT_WIDTH)
         # relative positions: unit minus own tank (a destroyed tank: where it died); absent units stay 0
         tanks = game.tanks
         everyone_alive = self._units_alive
@@ -202,10 +205,14 @@ class ObservationBuilder:
         else:
             own = np.array([(tanks[i].row * self._inv_row, tanks[i].col * self._inv_col) for i in indices],
                            dtype=np.float32)[:, None, :]
+        # assigned from a temporary, not computed with out=: a ufunc checks an out= array that
+        # shares memory with its inputs slowly
         relative = features[:, :, 4:6]
-        np.subtract(features[:, :, 2:4], own, out=relative)
+        relative[...] = features[:, :, 2:4] - own
         if has_empty_slot or not everyone_alive:  # zero the relative position of absent units (alive = 0)
-            np.multiply(relative, features[:, :, :1], out=relative)
+            relative[...] = relative * features[:, :, :1]
+        out = np.empty((k, self._size), dtype=np.float32)
+        out[:, :n_features] = features.reshape(k, n_features)
         images = out[:, n_features:].reshape(k, *self._image_shape)
         views = game.views
         for j, index in enumerate(indices):
