@@ -1,11 +1,19 @@
-"""Two diagnostics behind docs/matd3.md#tank and docs/results.md's tank section.
+"""Three diagnostics behind docs/matd3.md#tank and docs/results.md's tank section.
 
     python benchmark/tank_diagnostics.py actions CHECKPOINT      # is the actor saturated / state-dependent?
+    python benchmark/tank_diagnostics.py moves CHECKPOINT [--noise 0.3]   # why do the tanks not move?
     python benchmark/tank_diagnostics.py critic [--lr 5e-4] [--no-image] [--updates 1200]
 
 ``actions``: the checkpoint's deterministic actions on the 20 evaluation start states (seed
 10,000): mean |move_x|, |move_y|, and for agent 0 the nearest point's relative position beside
 its action (a saturated actor gives the same action everywhere).
+
+``moves``: 20 evaluation episodes (seed 10,000) of the checkpoint's policy, deterministic or with
+Gaussian action noise of standard deviation ``--noise``: the team return, and what each live tank's
+executed action did at each step, told apart by the game's move rule (docs/tank.md, "One step"):
+it moved; no direction (the joystick's dead zone, also after the mask zeroed a component); the
+tile it points to holds a tank; or that tile is free and it still did not move, which on a map
+with ``move_interval`` 1 means another tank wanted the same tile (neither moves).
 
 ``critic``: can MATD3's critic learn which way is good from uniformly random data? 20,000
 random transitions (8 copies x 2,500 steps), then critic-only updates at batch 512 (the targets
@@ -24,6 +32,8 @@ import torch
 from cleanrl_marl import matd3
 from cleanrl_marl.envs import make_env
 from cleanrl_marl.evaluation import load_checkpoint, make_eval_env
+from tank.game import action_direction
+from tank.observation import IMAGE_CHANNELS, WINDOW
 
 DIRECTIONS = torch.tensor([[0.0, 1.0], [1.0, 0.0], [0.0, -1.0], [-1.0, 0.0]])  # up, right, down, left
 
@@ -49,6 +59,49 @@ def show_actions(path: str) -> None:
     print("agent 0: nearest point (rel_row, rel_col) -> action (move_x, move_y); move_y > 0 is up")
     for k in range(6):
         print(f"  {np.round(near[k], 2)} -> {np.round(actions[0][k, :2], 2)}")
+
+
+CENTRE = WINDOW // 2
+NEIGHBOURS = ((CENTRE - 1, CENTRE), (CENTRE, CENTRE + 1), (CENTRE + 1, CENTRE), (CENTRE, CENTRE - 1))  # up, right, down, left
+IN_THE_WAY = [IMAGE_CHANNELS.index(name) for name in ("stone", "brick", "friendly_units", "enemy_units")]
+MOVE_OUTCOMES = ("moved", "no direction", "into a tank", "contested tile")
+
+
+def move_outcome(obs: np.ndarray, executed: np.ndarray, next_obs: np.ndarray, layout) -> str:
+    """Which of MOVE_OUTCOMES one tank's executed action had, from its observations before and after."""
+    own = layout.slot_offset("friendly_tanks") + 2  # the own tank's (row, col) features
+    if not np.array_equal(obs[own : own + 2], next_obs[own : own + 2]):
+        return "moved"
+    direction = action_direction(float(executed[0]), float(executed[1]))
+    if direction is None:
+        return "no direction"
+    _, image = layout.split(obs[None])
+    if image[0, IN_THE_WAY][(slice(None), *NEIGHBOURS[direction])].any():
+        return "into a tank"  # walls are masked away, so what stands there is a tank (or a base)
+    return "contested tile"
+
+
+def classify_moves(path: str, noise: float) -> None:
+    checkpoint = load_checkpoint(path)
+    envs = make_eval_env(checkpoint, 20)
+    policy, rng, layout = checkpoint.policy(), np.random.default_rng(0), envs.observation_layouts[0]
+    counts, team_return = dict.fromkeys(MOVE_OUTCOMES, 0), np.zeros(envs.num_envs)
+    finished = np.zeros(envs.num_envs, dtype=bool)
+    obs = envs.reset(seed=10_000)
+    while not finished.all():
+        actions = [np.clip(a + rng.normal(0.0, noise, a.shape), -1.0, 1.0).astype(np.float32) if noise else a
+                   for a in policy(obs)]
+        next_obs, rewards, terminations, truncations, infos = envs.step(actions)
+        real_next = infos["real_next_observations"]
+        for j, executed in enumerate(infos["executed_actions"]):
+            for k in np.flatnonzero(~finished & ~terminations[:, j]):  # live tanks of first episodes
+                counts[move_outcome(obs[j][k], executed[k], real_next[j][k], layout)] += 1
+        team_return += np.where(finished, 0.0, rewards.sum(1))
+        finished |= np.all(terminations | truncations, axis=1)
+        obs = next_obs
+    total = sum(counts.values())
+    print(f"noise {noise}: team return {team_return.mean():.2f} (20 episodes); tank steps: "
+          + ", ".join(f"{name} {count / total:.0%}" for name, count in counts.items()))
 
 
 def check_critic(lr: float, zero_image: bool, updates: int) -> None:
@@ -113,6 +166,9 @@ def main() -> None:
     commands = parser.add_subparsers(dest="command", required=True)
     actions = commands.add_parser("actions", help="the checkpoint's actions on the evaluation start states")
     actions.add_argument("checkpoint")
+    moves = commands.add_parser("moves", help="what the tanks' executed actions did in evaluation episodes")
+    moves.add_argument("checkpoint")
+    moves.add_argument("--noise", type=float, default=0.0, help="std of Gaussian action noise (0: deterministic)")
     critic = commands.add_parser("critic", help="offline critic learning check on random data")
     critic.add_argument("--lr", type=float, default=5e-4)
     critic.add_argument("--no-image", action="store_true", help="zero the image part of every observation")
@@ -120,6 +176,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.command == "actions":
         show_actions(args.checkpoint)
+    elif args.command == "moves":
+        classify_moves(args.checkpoint, args.noise)
     else:
         check_critic(args.lr, args.no_image, args.updates)
 
