@@ -204,36 +204,42 @@ class Critics(nn.Module):
         return self.heads(self.encode(joint_obs), joint_actions)
 
     def candidates_forward(self, joint_features, target_actions, own_candidates, action_slices, chunk_rows=2048):
-        """Q-values of every agent's K candidates: (B, features), (B, joint_action), [(B, K, act_i)] -> (n, B, K).
+        """Q-values of every agent's K candidates: (B, features), (B, joint_action), [(K, B, act_i)] -> (n, B, K).
 
-        Agent i's candidate k is the joint target action with agent i's part replaced by
-        own_candidates[i][:, k]. Same result as `heads` on each state repeated K times with those
-        joint actions (tests/test_mastd3_speed.py), but several times faster: the first layer's
-        observation part is computed once per state (it does not depend on the candidate); the
-        states go through a chunk at a time (about `chunk_rows` candidate rows), so each layer's
-        activations stay in the CPU cache, in buffers reused from chunk to chunk; and each agent
-        gets plain matmuls (about 2x faster than `baddbmm` at this size).
+        State b's candidate k for agent i is the joint target action with agent i's part replaced by
+        own_candidates[i][k, b]. The same values, up to float32 rounding, as `heads` on each state
+        repeated K times with those joint actions (tests/test_mastd3_speed.py), computed several
+        times faster (docs/mastd3.md, "Speed-up of the candidate target"):
+        - the first layer's part that is the same for all of a state's candidates (observations,
+          the other agents' target actions, bias) is computed once per state: per candidate only
+          agent i's own action goes through the first layer;
+        - the candidates go through a chunk of whole candidates at a time (about `chunk_rows` rows),
+          so each layer's activations stay in the CPU cache, in buffers reused from chunk to chunk;
+          candidate-major rows make a chunk one slice and the per-state part one broadcast add;
+        - the second layer's bias b moves past its ReLU, relu(z + b) = max(z, -b) + b, and the + b
+          through the linear third layer into its bias: no pass over the rows to add b.
         """
-        n_agents, (batch_size, k, _) = self.n_agents, own_candidates[0].shape
+        n_agents, (k, batch_size, _) = self.n_agents, own_candidates[0].shape
         action_size, hidden = target_actions.shape[1], self.fc2.weight.shape[1]
         w_obs, w_actions = self.fc1.weight.split([joint_features.shape[1], action_size], dim=1)
-        states = max(1, chunk_rows // k)  # states per chunk
-        joint = target_actions.new_empty(states, k, action_size)  # the chunk's joint candidate actions
-        h1, h2 = target_actions.new_empty(states * k, hidden), target_actions.new_empty(states * k, hidden)
-        q_values = target_actions.new_empty(n_agents, batch_size * k, 1)
+        rows = max(1, chunk_rows // batch_size) * batch_size  # whole candidates per chunk
+        h1, h2 = target_actions.new_empty(rows, hidden), target_actions.new_empty(rows, hidden)
+        q_values = target_actions.new_empty(n_agents, k * batch_size, 1)
         for i, s in enumerate(action_slices):
-            from_obs = torch.addmm(self.fc1.bias[i], joint_features, w_obs[i])
-            for start in range(0, batch_size, states):
-                stop = min(start + states, batch_size)
-                rows = (stop - start) * k
-                chunk = joint[: stop - start]
-                chunk.copy_(target_actions[start:stop, None, :].expand(-1, k, -1))
-                chunk[:, :, s] = own_candidates[i][start:stop]
-                x = torch.mm(chunk.view(rows, action_size), w_actions[i], out=h1[:rows])
-                F.relu_(x.view(stop - start, k, hidden).add_(from_obs[start:stop, None, :]))
-                x = F.relu_(torch.mm(x, self.fc2.weight[i], out=h2[:rows]).add_(self.fc2.bias[i]))
-                torch.mm(x, self.fc3.weight[i], out=q_values[i, start * k : stop * k])
-        return q_values.add_(self.fc3.bias).view(n_agents, batch_size, k)
+            others = target_actions.clone()
+            others[:, s] = 0.0  # agent i's own part comes from its candidates
+            per_state = torch.addmm(self.fc1.bias[i], joint_features, w_obs[i]).addmm_(others, w_actions[i])
+            fc2_bias, fc3_weight = self.fc2.bias[i, 0], self.fc3.weight[i]
+            minus_fc2_bias = -fc2_bias
+            own_rows = own_candidates[i].reshape(k * batch_size, -1)
+            # plain matmuls per agent: about 2x faster than `baddbmm` here
+            for own, q in zip(own_rows.split(rows), q_values[i].split(rows)):
+                x = torch.mm(own, w_actions[i, s], out=h1[: len(own)])
+                F.relu_(x.view(-1, batch_size, hidden).add_(per_state))
+                x = torch.mm(x, self.fc2.weight[i], out=h2[: len(own)]).clamp_(min=minus_fc2_bias)  # relu(z + b) - b
+                torch.mm(x, fc3_weight, out=q)
+            q_values[i].add_(fc2_bias @ fc3_weight + self.fc3.bias[i])  # the + b through the third layer
+        return q_values.view(n_agents, k, batch_size).transpose(1, 2)
 
 
 class ReplayBuffer:
@@ -329,18 +335,19 @@ def joint_actions_of(actors, obs, obs_slices):
 
 
 def candidate_actions(target_actions, action_slices, num_candidates: int, noise: float, noise_clip: float):
-    """Each agent's own candidate actions: a list, agent i's (B, K, action_i).
+    """Each agent's own candidate actions: a list, agent i's (K, B, action_i), candidate-major.
 
     Agent i's candidates are K resamplings of its target action, clip(pi'_i(o'_i) + clip(N(0, sigma^2),
     -c, c), -1, 1), while every other agent keeps its target action (SD3's sampling, restricted to
-    one agent as in the paper's Eq. 20): the set A'_i. Only agent i's part is stored; the joint
-    candidates are assembled a chunk at a time by `Critics.candidates_forward`.
+    one agent as in the paper's Eq. 20): the set A'_i. Only agent i's part is stored; the other
+    agents' target actions enter once per state in `Critics.candidates_forward`.
     """
-    own_candidates = []
+    batch_size, own_candidates = target_actions.shape[0], []
     for s in action_slices:
-        own = target_actions[:, None, s].expand(-1, num_candidates, -1)
-        sampled = torch.randn(own.shape, device=own.device).mul_(noise).clamp_(-noise_clip, noise_clip).add_(own)
-        own_candidates.append(sampled.clamp_(-1.0, 1.0))
+        # drawn (B, K, action_i) as before candidate-major storage, so that a seed gives the same candidates
+        drawn = torch.randn(batch_size, num_candidates, s.stop - s.start, device=target_actions.device)
+        sampled = drawn.transpose(0, 1).contiguous().mul_(noise).clamp_(-noise_clip, noise_clip)
+        own_candidates.append(sampled.add_(target_actions[:, s]).clamp_(-1.0, 1.0))
     return own_candidates
 
 
