@@ -12,7 +12,7 @@ its action (a saturated actor gives the same action everywhere).
 Gaussian action noise of standard deviation ``--noise``: the team return, and what each live tank's
 executed action did at each step, told apart by the game's move rule (docs/tank.md, "One step"):
 it moved; no direction (the joystick's dead zone, also after the mask zeroed a component); the
-tile it points to holds a tank; or that tile is free and it still did not move, which on a map
+tile it points to is a wall (only without the action mask) or holds a tank; or that tile is free and it still did not move, which on a map
 with ``move_interval`` 1 means another tank wanted the same tile (neither moves).
 
 ``critic``: can MATD3's critic learn which way is good from uniformly random data? 20,000
@@ -63,8 +63,9 @@ def show_actions(path: str) -> None:
 
 CENTRE = WINDOW // 2
 NEIGHBOURS = ((CENTRE - 1, CENTRE), (CENTRE, CENTRE + 1), (CENTRE + 1, CENTRE), (CENTRE, CENTRE - 1))  # up, right, down, left
-IN_THE_WAY = [IMAGE_CHANNELS.index(name) for name in ("stone", "brick", "friendly_units", "enemy_units")]
-MOVE_OUTCOMES = ("moved", "no direction", "into a tank", "contested tile")
+WALLS = [IMAGE_CHANNELS.index(name) for name in ("stone", "brick")]
+UNITS = [IMAGE_CHANNELS.index(name) for name in ("friendly_units", "enemy_units")]
+MOVE_OUTCOMES = ("moved", "no direction", "into a wall", "into a tank", "contested tile")
 
 
 def move_outcome(obs: np.ndarray, executed: np.ndarray, next_obs: np.ndarray, layout) -> str:
@@ -76,8 +77,11 @@ def move_outcome(obs: np.ndarray, executed: np.ndarray, next_obs: np.ndarray, la
     if direction is None:
         return "no direction"
     _, image = layout.split(obs[None])
-    if image[0, IN_THE_WAY][(slice(None), *NEIGHBOURS[direction])].any():
-        return "into a tank"  # walls are masked away, so what stands there is a tank (or a base)
+    next_tile = (slice(None), *NEIGHBOURS[direction])
+    if image[0, WALLS][next_tile].any():
+        return "into a wall"  # only without the action mask, which zeroes such moves
+    if image[0, UNITS][next_tile].any():
+        return "into a tank"  # (or a base)
     return "contested tile"
 
 
