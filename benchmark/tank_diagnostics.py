@@ -12,13 +12,14 @@ its action (a saturated actor gives the same action everywhere).
 Gaussian action noise of standard deviation ``--noise``: the team return, and what each live tank's
 executed action did at each step, told apart by the game's move rule (docs/tank.md, "One step"):
 it moved; no direction (the joystick's dead zone, also after the mask zeroed a component); the
-tile it points to is a wall (only without the action mask) or holds a tank; or that tile is free and it still did not move, which on a map
-with ``move_interval`` 1 means another tank wanted the same tile (neither moves).
+tile it points to is a wall (only without the action mask) or holds a tank; or that tile is
+free and it still did not move, which on a map with ``move_interval`` 1 means another tank
+wanted the same tile (neither moves).
 
 ``critic``: can MATD3's critic learn which way is good from uniformly random data? 20,000
 random transitions (8 copies x 2,500 steps), then critic-only updates at batch 512 (the targets
-use random next actions, i.e. the random policy's values). Every 400 updates, on 512 held-out
-buffer states: how often agent 0's Q is highest for the pure direction toward the nearest point
+use random next actions, i.e. the random policy's values). Every 400 updates, on 512 states
+sampled from the same buffer (not held out: the buffer's 40 episodes are all it has seen): how often agent 0's Q is highest for the pure direction toward the nearest point
 (chance: 0.25), and that direction's Q advantage over the mean of the four.
 """
 
