@@ -19,8 +19,9 @@ wanted the same tile (neither moves).
 ``critic``: can MATD3's critic learn which way is good from uniformly random data? 20,000
 random transitions (8 copies x 2,500 steps), then critic-only updates at batch 512 (the targets
 use random next actions, i.e. the random policy's values). Every 400 updates, on 512 states
-sampled from the same buffer (not held out: the buffer's 40 episodes are all it has seen): how often agent 0's Q is highest for the pure direction toward the nearest point
-(chance: 0.25), and that direction's Q advantage over the mean of the four.
+sampled from the same buffer (not held out: the buffer's 40 episodes are all it has seen): how
+often agent 0's Q is highest for the pure direction toward the nearest point (chance: 0.25), and
+that direction's Q advantage over the mean of the four.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import torch
 from cleanrl_marl import matd3
 from cleanrl_marl.envs import make_env
 from cleanrl_marl.evaluation import load_checkpoint, make_eval_env
-from tank.game import action_direction
+from tank.game import COL_STEP, ROW_STEP, action_direction
 from tank.observation import IMAGE_CHANNELS, WINDOW
 
 DIRECTIONS = torch.tensor([[0.0, 1.0], [1.0, 0.0], [0.0, -1.0], [-1.0, 0.0]])  # up, right, down, left
@@ -63,7 +64,8 @@ def show_actions(path: str) -> None:
 
 
 CENTRE = WINDOW // 2
-NEIGHBOURS = ((CENTRE - 1, CENTRE), (CENTRE, CENTRE + 1), (CENTRE + 1, CENTRE), (CENTRE, CENTRE - 1))  # up, right, down, left
+# the image tile next to the tank (at the window's centre) in each direction, in the game's direction order
+NEIGHBOURS = tuple((CENTRE + row, CENTRE + col) for row, col in zip(ROW_STEP, COL_STEP))
 WALLS = [IMAGE_CHANNELS.index(name) for name in ("stone", "brick")]
 UNITS = [IMAGE_CHANNELS.index(name) for name in ("friendly_units", "enemy_units")]
 MOVE_OUTCOMES = ("moved", "no direction", "into a wall", "into a tank", "contested tile")
