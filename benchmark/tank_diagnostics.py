@@ -14,14 +14,17 @@ executed action did at each step, told apart by the game's move rule (docs/tank.
 it moved; no direction (the joystick's dead zone, also after the mask zeroed a component); the
 tile it points to is a wall (only without the action mask) or holds a tank; or that tile is
 free and it still did not move, which on a map with ``move_interval`` 1 means another tank
-wanted the same tile (neither moves).
+wanted the same tile (neither moves). Beside that, what the policy itself asked for (its action
+before the noise and the mask): a direction that shrinks the Manhattan distance to the nearest
+point, another direction, or the dead zone.
 
 ``critic``: can MATD3's critic learn which way is good from uniformly random data? 20,000
 random transitions (8 copies x 2,500 steps), then critic-only updates at batch 512 (the targets
 use random next actions, i.e. the random policy's values). Every 400 updates, on 512 states
 sampled from the same buffer (not held out: the buffer's 40 episodes are all it has seen): how
-often agent 0's Q is highest for the pure direction toward the nearest point (chance: 0.25), and
-that direction's Q advantage over the mean of the four.
+often agent 0's Q is highest for the main direction toward the nearest point (the axis farther
+off; chance 0.25), how often its highest-Q direction shrinks the distance at all (off both axes,
+two directions do; chance about 0.45), and the main direction's Q advantage over the mean of the four.
 """
 
 from __future__ import annotations
@@ -48,6 +51,13 @@ def nearest_point_direction(obs: np.ndarray, layout) -> tuple[np.ndarray, np.nda
     near = relative[np.arange(len(obs)), np.abs(relative).sum(-1).argmin(1)]
     horizontal = np.abs(near[:, 1]) >= np.abs(near[:, 0])
     return near, np.where(horizontal, np.where(near[:, 1] > 0, 1, 3), np.where(near[:, 0] < 0, 0, 2))
+
+
+def shrinking_directions(near: np.ndarray) -> np.ndarray:
+    """(N, 4) bool, indexed like DIRECTIONS: which moves shrink the Manhattan distance to the nearest point.
+
+    Two directions do when the point is off both axes, so "the one direction toward it" undercounts."""
+    return np.stack([near[:, 0] < 0, near[:, 1] > 0, near[:, 0] > 0, near[:, 1] < 0], axis=1)
 
 
 def show_actions(path: str) -> None:
@@ -93,22 +103,30 @@ def classify_moves(path: str, noise: float) -> None:
     envs = make_eval_env(checkpoint, 20)
     policy, rng, layout = checkpoint.policy(), np.random.default_rng(0), envs.observation_layouts[0]
     counts, team_return = dict.fromkeys(MOVE_OUTCOMES, 0), np.zeros(envs.num_envs)
+    intents = dict.fromkeys(("toward the nearest point", "away or across", "dead zone"), 0)
     finished = np.zeros(envs.num_envs, dtype=bool)
     obs = envs.reset(seed=10_000)
     while not finished.all():
+        wanted = policy(obs)
         actions = [np.clip(a + rng.normal(0.0, noise, a.shape), -1.0, 1.0).astype(np.float32) if noise else a
-                   for a in policy(obs)]
+                   for a in wanted]
         next_obs, rewards, terminations, truncations, infos = envs.step(actions)
         real_next = infos["real_next_observations"]
         for j, executed in enumerate(infos["executed_actions"]):
+            shrinking = shrinking_directions(nearest_point_direction(obs[j], layout)[0])
             for k in np.flatnonzero(~finished & ~terminations[:, j]):  # live tanks of first episodes
                 counts[move_outcome(obs[j][k], executed[k], real_next[j][k], layout)] += 1
+                direction = action_direction(float(wanted[j][k, 0]), float(wanted[j][k, 1]))
+                intents["dead zone" if direction is None else
+                        "toward the nearest point" if shrinking[k, direction] else "away or across"] += 1
         team_return += np.where(finished, 0.0, rewards.sum(1))
         finished |= np.all(terminations | truncations, axis=1)
         obs = next_obs
     total = sum(counts.values())
     print(f"noise {noise}: team return {team_return.mean():.2f} (20 episodes); tank steps: "
           + ", ".join(f"{name} {count / total:.0%}" for name, count in counts.items()))
+    print("the policy's own action (before noise and mask): "
+          + ", ".join(f"{name} {count / total:.0%}" for name, count in intents.items()))
 
 
 def check_critic(lr: float, zero_image: bool, updates: int) -> None:
@@ -143,7 +161,8 @@ def check_critic(lr: float, zero_image: bool, updates: int) -> None:
     target.load_state_dict(critic.state_dict())
     optimizer = torch.optim.Adam(critic.parameters(), lr=lr)
     probe = prepare(buffer.sample(512, np.random.default_rng(99))[0])
-    _, good = nearest_point_direction(probe[:, :size].numpy(), layout)
+    near, good = nearest_point_direction(probe[:, :size].numpy(), layout)
+    shrinking = shrinking_directions(near)
     for update in range(updates + 1):
         o, next_o, a, r, done = buffer.sample(512, rng)
         with torch.no_grad():
@@ -163,9 +182,11 @@ def check_critic(lr: float, zero_image: bool, updates: int) -> None:
                     q.append(critic.heads(features, joint)[0])
             q = torch.stack(q, 1).numpy()
             accuracy = (q.argmax(1) == good).mean()
+            closer = shrinking[np.arange(512), q.argmax(1)].mean()
             advantage = (q[np.arange(512), good] - q.mean(1)).mean()
-            print(f"update {update:5d}: loss {loss.item():.4f}, best direction right {accuracy:.2f}, "
-                  f"its advantage {advantage:.3f}", flush=True)
+            print(f"update {update:5d}: loss {loss.item():.4f}, argmax is the main direction {accuracy:.2f} "
+                  f"(chance 0.25), argmax shrinks the distance {closer:.2f} (chance {shrinking.mean():.2f}), "
+                  f"main direction's advantage {advantage:.3f}", flush=True)
 
 
 def main() -> None:

@@ -147,16 +147,28 @@ def read_summary(path: str | Path) -> RunSummary:
     return parse_summary(Path(path).read_text(), Path(path).stem)
 
 
-def load_summaries(folder: str | Path, only: Mapping[str, Sequence[str]] | None = None) -> list[RunSummary]:
-    """Every summary in ``folder``, keeping those whose fields match ``only`` (e.g. ``{"env": ["simple_spread"]}``)."""
-    paths = sorted(Path(folder).glob("*.csv"))
-    if not paths:
-        raise FileNotFoundError(f"no summaries (*.csv) in {folder}")
-    summaries = [read_summary(p) for p in paths]
+def load_summaries(folders: str | Path | Sequence[str | Path], only: Mapping[str, Sequence[str]] | None = None,
+                   defaults: Mapping[str, str] | None = None) -> list[RunSummary]:
+    """Every summary in ``folders`` (one folder or several), keeping those whose fields match ``only``
+    (e.g. ``{"env": ["simple_spread"]}``).
+
+    ``defaults`` gives a grid argument's value for the runs that did not set it, e.g. ``{"alpha": "0.5"}``
+    for M2ATD3 runs made with the script's default, so that they join a sweep's ``alpha=0.5`` line."""
+    folders = [folders] if isinstance(folders, (str, Path)) else list(folders)
+    summaries = []
+    for folder in folders:
+        paths = sorted(Path(folder).glob("*.csv"))
+        if not paths:
+            raise FileNotFoundError(f"no summaries (*.csv) in {folder}")
+        summaries += [read_summary(p) for p in paths]
+    for name, value in (defaults or {}).items():
+        for summary in summaries:
+            if summary.field(name) == "default":
+                summary.metadata["grid"] = f"{summary.metadata.get('grid', '')} {name}={value}".strip()
     for name, allowed in (only or {}).items():
         summaries = [s for s in summaries if s.field(name) in allowed]
     if not summaries:
-        raise ValueError(f"no summary in {folder} matches {dict(only or {})}")
+        raise ValueError(f"no summary in {', '.join(map(str, folders))} matches {dict(only or {})}")
     return summaries
 
 
@@ -526,8 +538,8 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
     """``python -m cleanrl_marl.plots FIGURE ...``: draw the figure, print and write its table and verdicts."""
     preset = FIGURES[figure]
     parser = argparse.ArgumentParser(prog=f"python -m cleanrl_marl.plots {figure}", description=preset.title)
-    parser.add_argument("--summaries", type=Path, default=Path("benchmark") / "summaries" / figure,
-                        help="folder of the runs' CSV summaries (default benchmark/summaries/FIGURE)")
+    parser.add_argument("--summaries", type=Path, nargs="+", default=[Path("benchmark") / "summaries" / figure],
+                        help="folder(s) of the runs' CSV summaries (default benchmark/summaries/FIGURE)")
     parser.add_argument("--out", type=Path, default=Path("benchmark") / "figures",
                         help="folder of FIGURE.png, FIGURE.svg and FIGURE.md (default benchmark/figures)")
     parser.add_argument("--name", default=figure, help="file name of the outputs, without suffix")
@@ -545,6 +557,9 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
                         help="keep only these runs (several values of a field: give it several times)")
     parser.add_argument("--floor", nargs="+", default=[], metavar="PANEL=VALUE",
                         help="a dashed reference line in a panel, e.g. simple_spread=-75.9")
+    parser.add_argument("--defaults", nargs="+", default=[], metavar="NAME=VALUE",
+                        help="a grid argument's value for runs that did not set it (the script's default), "
+                             "e.g. alpha=0.5 to add default M2ATD3 runs to Fig. 7's alpha=0.5 line")
     args = parser.parse_args(argv)
     only: dict[str, list[str]] = defaultdict(list)
     for name, value in parse_pairs(args.only, "--only"):
@@ -553,7 +568,8 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
     spec = FigureSpec(preset.title, tuple(args.keys), preset.ylabel, tuple(args.panels), tuple(args.lines),
                       None if args.final == "none" else args.final, args.final_episodes,
                       tuple(preset.claims if args.claims is None else args.claims) if args.final != "none" else ())
-    result = evaluate_figure(load_summaries(args.summaries, only), spec, args.test, strict_claims=args.claims is not None)
+    defaults = dict(parse_pairs(args.defaults, "--defaults"))
+    result = evaluate_figure(load_summaries(args.summaries, only, defaults), spec, args.test, strict_claims=args.claims is not None)
     paths = draw_figure(result.bands, args.out / args.name, spec.title, spec.ylabel, floors=floors)
     report = markdown_report(result, spec)
     if report:

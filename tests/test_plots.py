@@ -159,6 +159,29 @@ def test_fig7_lines_are_grid_values_and_claims_name_them(tmp_path, capsys):
     assert (tmp_path / "out" / "fig7_0.3.png").exists() and (tmp_path / "out" / "fig7_0.3.md").exists()
 
 
+def test_default_runs_from_another_folder_join_a_sweep_line(tmp_path, capsys):
+    # Fig. 7 from a sweep of alpha 0.2 and 0.8 plus Fig. 6's default M2ATD3 runs (alpha 0.5, the default)
+    sweep, default_runs = tmp_path / "fig7", tmp_path / "fig6"
+    sweep.mkdir()
+    default_runs.mkdir()
+    for seed in (1, 2, 3):
+        for alpha, level in (("0.2", -50.0), ("0.8", -45.0)):
+            write_summary(tmp_path, sweep, "simple_spread", "m2atd3", seed,
+                          np.full(len(STEPS), level + 0.5 * (seed - 2)), grid=f"alpha={alpha}")
+        for algorithm in ("m2atd3", "matd3"):
+            write_summary(tmp_path, default_runs, "simple_spread", algorithm, seed,
+                          np.full(len(STEPS), -40.0 + 0.5 * (seed - 2)))
+    summaries = plots.load_summaries([sweep, default_runs], {"algorithm": ["m2atd3"]}, {"alpha": "0.5"})
+    assert sorted(s.field("alpha") for s in summaries) == ["0.2"] * 3 + ["0.5"] * 3 + ["0.8"] * 3
+    plots.main(["fig7", "--summaries", str(sweep), str(default_runs), "--only", "algorithm=m2atd3",
+                "--defaults", "alpha=0.5", "--out", str(tmp_path / "out")])
+    printed = capsys.readouterr().out
+    assert "alpha 0.5 > 0.2 on simple_spread: held" in printed and "alpha 0.5 > 0.8 on simple_spread: held" in printed
+    assert "| simple_spread | alpha=0.5 | 3 | -40.00 +- " in printed  # the default runs, and not MATD3's
+    with pytest.raises(SystemExit, match="bad --defaults 'alpha'"):
+        plots.main(["fig7", "--summaries", str(sweep), "--defaults", "alpha"])
+
+
 def test_bad_claims_and_filters_are_named(fig6_summaries, tmp_path):
     summaries = plots.load_summaries(fig6_summaries)
     spec = plots.FigureSpec("t", ("charts/episodic_return",), "y", ("env",), ("algorithm",), claims=("ddpg>matd3",))
