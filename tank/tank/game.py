@@ -4,7 +4,8 @@ Everything is tile based. One call of :meth:`Game.step` is one environment step:
 
 1. every live tank turns to its commanded direction and, if its move timer allows,
    moves one tile (moves are simultaneous: a tank never enters a tile that holds a tank
-   at the start of the step, and two tanks that want the same tile both stay);
+   at the start of the step, and of two tanks that want the same tile one, drawn at
+   random, moves);
 2. a tank standing on an active scoring point collects it (the point respawns);
 3. tanks that fire (and are not cooling down) create a bullet on their own tile; the
    fire and move timers count down;
@@ -331,7 +332,7 @@ class Game:
         return not self.over and self.step_count >= self.max_steps
 
     def _move(self, live: list[Tank], actions: list) -> None:
-        claims: dict[tuple[int, int], Tank | None] = {}  # tile -> the one tank that wants it, None if contested
+        claims: dict[tuple[int, int], list[Tank]] = {}  # tile -> the tanks that want it
         flat, width, p = self.views.ravel(), self._padded_width, self.pad  # one int index per cell write
         for tank in live:
             move_x, move_y, _ = actions[tank.index]
@@ -344,10 +345,14 @@ class Game:
             r, c = tank.row + ROW_STEP[direction], tank.col + COL_STEP[direction]
             if self.blocked[r + 1][c + 1] or self.tank_at[r][c] >= 0:
                 continue
-            claims[(r, c)] = None if (r, c) in claims else tank
-        for (r, c), tank in claims.items():
-            if tank is None:
-                continue  # two tanks want the same tile: neither moves
+            if (r, c) in claims:
+                claims[(r, c)].append(tank)
+            else:
+                claims[(r, c)] = [tank]
+        for (r, c), claimants in claims.items():
+            # a contested tile goes to one claimant at random: if neither moved, two deterministic
+            # policies that want the same tile would wait for each other for the rest of the episode
+            tank = claimants[0] if len(claimants) == 1 else claimants[int(self.rng.integers(len(claimants)))]
             self.tank_at[tank.row][tank.col] = -1
             self.tank_at[r][c] = tank.index
             # move the unit mark in both views (what _mark does, inline: most steps move every tank)

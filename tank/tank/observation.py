@@ -4,8 +4,8 @@ An observation is one flat float32 vector ``[unit features..., image...]``:
 
 * unit features: fixed slots of :data:`SLOT_WIDTH` numbers each (:data:`FEATURE_NAMES`), in
   the order friendly base, own tank, the other friendly tanks, enemy base, enemy tanks,
-  active scoring points (see :class:`ObservationLayout` for which slots a scenario has).
-  Absent or destroyed units are all zeros. Positions are divided by (height - 1) or
+  active scoring points, nearest first (see :class:`ObservationLayout` for which slots a
+  scenario has). Absent or destroyed units are all zeros. Positions are divided by (height - 1) or
   (width - 1); relative positions are unit minus own tank.
 * image: 6 binary channels x 25 x 25 tiles centred on the tank, channel-major
   (:data:`IMAGE_CHANNELS`); tiles off the map count as stone.
@@ -30,6 +30,7 @@ SLOT_WIDTH = len(FEATURE_NAMES)
 IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
 WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH
+_ROWS_CACHE_SIZE = 4096  # slot-row arrays kept per builder, one per (observers, point orders)
 _ONE_HOT = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))  # per facing
 
 
@@ -124,6 +125,9 @@ class ObservationBuilder:
         self._n_slots, self._n_features = self.layout.n_slots, self.layout.n_features
         self._size, self._image_shape = self.layout.size, self.layout.image_shape
         self._own_slot = self.layout.slot_offset("friendly_tanks") // SLOT_WIDTH
+        self._first_point_slot = self.layout.slot_offset("points") // SLOT_WIDTH if self.n_points else None
+        self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
+        self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
         self._points: tuple[tuple[int, int], ...] | None = None  # the points the table holds
         self._base_hp: list[float] | None = None  # the base HPs the table holds
         self.state_size = self._zero_row * SLOT_WIDTH + N_LAYERS * scenario.height * scenario.width
@@ -188,9 +192,17 @@ class ObservationBuilder:
         """Observations of tanks ``indices``: float32 (len(indices), layout.size), a fresh array."""
         self._fill_table(game)
         key = tuple(indices)
+        orders = None
+        if self._first_point_slot is not None:
+            orders = self._point_orders(game, indices)
+            key = (key, orders)
         cached = self._rows_cache.get(key)
         if cached is None:
             rows = self._slot_rows[list(indices)]
+            if orders is not None:
+                rows[:, self._first_point_slot :] = self._point_row + np.array(orders, dtype=np.intp)
+            if len(self._rows_cache) >= _ROWS_CACHE_SIZE:  # many points: many orders
+                self._rows_cache.clear()
             cached = self._rows_cache[key] = (rows, bool((rows == self._zero_row).any()))
         rows, has_empty_slot = cached
         k, n_features = len(indices), self._n_features
@@ -220,6 +232,23 @@ class ObservationBuilder:
             # views are padded by WINDOW // 2, so the window centred on the tank starts at (row, col)
             images[j] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
         return out
+
+    def _point_orders(self, game: Game, indices: list[int]) -> tuple[tuple[int, ...], ...]:
+        """For each observer, the indices into ``game.points`` nearest first (Manhattan distance in
+        tiles; a tie keeps the order of ``game.points``). Points are interchangeable, and with a
+        fixed order a policy would first have to learn which of its slots holds the nearest point."""
+        points, tanks = game.points, game.tanks
+        if points != self._ordered_points:  # points move only when collected: orders per tile until then
+            self._ordered_points, self._order_at = list(points), {}
+        order_at, orders = self._order_at, []
+        for index in indices:
+            tile = (tanks[index].row, tanks[index].col)
+            order = order_at.get(tile)
+            if order is None:
+                distances = [abs(r - tile[0]) + abs(c - tile[1]) for r, c in points]
+                order = order_at[tile] = tuple(sorted(range(len(points)), key=distances.__getitem__))
+            orders.append(order)
+        return tuple(orders)
 
     def state(self, game: Game) -> np.ndarray:
         """Global state: absolute features of every tank, base and point, then the 6 full-map

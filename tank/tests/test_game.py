@@ -76,12 +76,27 @@ R.B..
 """
     )
     red, blue = game.tanks
-    game.step(act(game, red_0=RIGHT, blue_0=LEFT))  # both want (0, 1): neither moves
-    assert (red.col, blue.col) == (0, 2)
+    game.step(act(game, red_0=LEFT, blue_0=RIGHT))  # (red into the map edge, blue to (0, 3))
+    game.step(act(game, blue_0=LEFT))
     game.step(act(game, red_0=RIGHT))
-    assert red.col == 1
+    assert (red.col, blue.col) == (1, 2)
     game.step(act(game, red_0=RIGHT, blue_0=DOWN))  # blue leaves, but red may not enter a tile held at step start
     assert (red.col, blue.row, blue.col) == (1, 1, 2)
+
+
+def test_a_contested_tile_goes_to_one_claimant_drawn_with_the_seed(make_game):
+    winners = []
+    for seed in range(12):
+        game = make_game("R.B..\n.....\n.....\n.....\n.....", seed=seed)
+        red, blue = game.tanks
+        game.step(act(game, red_0=RIGHT, blue_0=LEFT))  # both want (0, 1): one of them gets it
+        assert sorted((red.col, blue.col)) in ([0, 1], [1, 2]) and red.col != blue.col
+        winner = "red" if red.col == 1 else "blue"
+        winners.append(winner)
+        again = make_game("R.B..\n.....\n.....\n.....\n.....", seed=seed)
+        again.step(act(again, red_0=RIGHT, blue_0=LEFT))
+        assert again.tanks[0].col == red.col  # the same seed, the same winner
+    assert set(winners) == {"red", "blue"}  # both win sometimes: not the first in the list
 
 
 def test_move_interval(make_game):
@@ -259,6 +274,29 @@ def test_observation_image_is_centred_and_off_map_is_stone(make_game):
     own, enemy = features[builder.layout.slot_offset("friendly_tanks") // 11], features[-1]
     assert own[:6].tolist() == [1, 1, 0, 0, 0, 0] and own[6:10].tolist() == [0, 0, 1, 0]
     assert enemy[:6].tolist() == [1, 1, 1, 1, 1, 1]
+
+
+def test_point_slots_are_nearest_first_in_tiles(make_game):
+    # 5 x 13 map, the tank at (0, 0): (2, 0) is 2 tiles away and (0, 3) is 3, although (0, 3) is
+    # nearer in normalised units (3 / 12 against 2 / 4): the order counts tiles
+    game = make_game("R..P.........\n.............\nP............\nP............\n............P",
+                     rules={"active_points": 2})
+    builder = ObservationBuilder(game.scenario)
+    points = slice(builder.layout.slot_offset("points") // 11, None)
+
+    def slot_tiles(active):
+        game.points[:] = active
+        features, _ = builder.layout.split(builder.observe(game, [0])[0])
+        slots = features[points]
+        np.testing.assert_allclose(slots[:, 4:6], slots[:, 2:4])  # the tank is at (0, 0): relative = absolute
+        return [(round(r * 4), round(c * 12)) for r, c in slots[:, 2:4]]
+
+    assert slot_tiles([(0, 3), (2, 0)]) == [(2, 0), (0, 3)]
+    assert slot_tiles([(2, 0), (0, 3)]) == [(2, 0), (0, 3)]
+    assert slot_tiles([(4, 12), (0, 3)]) == [(0, 3), (4, 12)]
+    # both 3 tiles away: a tie keeps the order of game.points
+    assert slot_tiles([(0, 3), (3, 0)]) == [(0, 3), (3, 0)]
+    assert slot_tiles([(3, 0), (0, 3)]) == [(3, 0), (0, 3)]
 
 
 def test_bullets_show_in_observation(make_game):
