@@ -1,7 +1,7 @@
 """Three diagnostics behind docs/matd3.md#tank and docs/results.md's tank section.
 
     python benchmark/tank_diagnostics.py actions CHECKPOINT      # is the actor saturated / state-dependent?
-    python benchmark/tank_diagnostics.py moves CHECKPOINT [--noise 0.3]   # why do the tanks not move?
+    python benchmark/tank_diagnostics.py moves CHECKPOINT [--noise 0.3] [--by-distance]   # why do the tanks not move?
     python benchmark/tank_diagnostics.py critic [--lr 5e-4] [--no-image] [--updates 1200]
 
 ``actions``: the checkpoint's deterministic actions on the 20 evaluation start states (seed
@@ -16,7 +16,8 @@ tile it points to is a wall (only without the action mask) or holds a tank; or t
 free and it still did not move, which on a map with ``move_interval`` 1 means another tank
 wanted the same tile (neither moves). Beside that, what the policy itself asked for (its action
 before the noise and the mask): a direction that shrinks the Manhattan distance to the nearest
-point, another direction, or the dead zone.
+point, another direction, or the dead zone. ``--by-distance`` also splits the outcomes by the
+tank's distance (tiles) to the nearest point.
 
 ``critic``: can MATD3's critic learn which way is good from uniformly random data? 20,000
 random transitions (8 copies x 2,500 steps), then critic-only updates at batch 512 (the targets
@@ -37,6 +38,7 @@ import torch
 from cleanrl_marl import matd3
 from cleanrl_marl.envs import make_env
 from cleanrl_marl.evaluation import load_checkpoint, make_eval_env
+from tank import scoring_v0
 from tank.game import COL_STEP, ROW_STEP, action_direction
 from tank.observation import IMAGE_CHANNELS, WINDOW
 
@@ -58,6 +60,12 @@ def shrinking_directions(near: np.ndarray) -> np.ndarray:
 
     Two directions do when the point is off both axes, so "the one direction toward it" undercounts."""
     return np.stack([near[:, 0] < 0, near[:, 1] > 0, near[:, 0] > 0, near[:, 1] < 0], axis=1)
+
+
+def map_shape(checkpoint) -> tuple[int, int]:
+    """(height, width) of the checkpoint's scoring map (relative positions are divided by size - 1)."""
+    game = scoring_v0.parallel_env(scenario=checkpoint.args.get("scenario")).game
+    return game.height, game.width
 
 
 def show_actions(path: str) -> None:
@@ -98,12 +106,14 @@ def move_outcome(obs: np.ndarray, executed: np.ndarray, next_obs: np.ndarray, la
     return "contested tile"
 
 
-def classify_moves(path: str, noise: float) -> None:
+def classify_moves(path: str, noise: float, by_distance: bool = False) -> None:
     checkpoint = load_checkpoint(path)
     envs = make_eval_env(checkpoint, 20)
     policy, rng, layout = checkpoint.policy(), np.random.default_rng(0), envs.observation_layouts[0]
     counts, team_return = dict.fromkeys(MOVE_OUTCOMES, 0), np.zeros(envs.num_envs)
     intents = dict.fromkeys(("toward the nearest point", "away or across", "dead zone"), 0)
+    per_distance: dict[int, dict[str, int]] = {}  # tiles to the nearest point (8: 8 or more) -> counts
+    tiles_per_unit = np.array(map_shape(checkpoint)) - 1.0
     finished = np.zeros(envs.num_envs, dtype=bool)
     obs = envs.reset(seed=10_000)
     while not finished.all():
@@ -113,9 +123,14 @@ def classify_moves(path: str, noise: float) -> None:
         next_obs, rewards, terminations, truncations, infos = envs.step(actions)
         real_next = infos["real_next_observations"]
         for j, executed in enumerate(infos["executed_actions"]):
-            shrinking = shrinking_directions(nearest_point_direction(obs[j], layout)[0])
+            near = nearest_point_direction(obs[j], layout)[0]
+            shrinking = shrinking_directions(near)
+            tiles = np.rint(np.abs(near) * tiles_per_unit).sum(1).astype(int)
             for k in np.flatnonzero(~finished & ~terminations[:, j]):  # live tanks of first episodes
-                counts[move_outcome(obs[j][k], executed[k], real_next[j][k], layout)] += 1
+                outcome = move_outcome(obs[j][k], executed[k], real_next[j][k], layout)
+                counts[outcome] += 1
+                bucket = per_distance.setdefault(min(int(tiles[k]), 8), dict.fromkeys(MOVE_OUTCOMES, 0))
+                bucket[outcome] += 1
                 direction = action_direction(float(wanted[j][k, 0]), float(wanted[j][k, 1]))
                 intents["dead zone" if direction is None else
                         "toward the nearest point" if shrinking[k, direction] else "away or across"] += 1
@@ -127,6 +142,11 @@ def classify_moves(path: str, noise: float) -> None:
           + ", ".join(f"{name} {count / total:.0%}" for name, count in counts.items()))
     print("the policy's own action (before noise and mask): "
           + ", ".join(f"{name} {count / total:.0%}" for name, count in intents.items()))
+    if by_distance:
+        for tiles, bucket in sorted(per_distance.items()):
+            n = sum(bucket.values())
+            print(f"  {tiles}{'+' if tiles == 8 else ''} tiles from the nearest point ({n} steps): "
+                  + ", ".join(f"{name} {count / n:.0%}" for name, count in bucket.items() if count))
 
 
 def check_critic(lr: float, zero_image: bool, updates: int) -> None:
@@ -197,6 +217,7 @@ def main() -> None:
     moves = commands.add_parser("moves", help="what the tanks' executed actions did in evaluation episodes")
     moves.add_argument("checkpoint")
     moves.add_argument("--noise", type=float, default=0.0, help="std of Gaussian action noise (0: deterministic)")
+    moves.add_argument("--by-distance", action="store_true", help="also the outcomes per distance to the nearest point")
     critic = commands.add_parser("critic", help="offline critic learning check on random data")
     critic.add_argument("--lr", type=float, default=5e-4)
     critic.add_argument("--no-image", action="store_true", help="zero the image part of every observation")
@@ -205,7 +226,7 @@ def main() -> None:
     if args.command == "actions":
         show_actions(args.checkpoint)
     elif args.command == "moves":
-        classify_moves(args.checkpoint, args.noise)
+        classify_moves(args.checkpoint, args.noise, args.by_distance)
     else:
         check_critic(args.lr, args.no_image, args.updates)
 
