@@ -14,7 +14,7 @@ executed action did at each step, told apart by the game's move rule (docs/tank.
 it moved; no direction (the joystick's dead zone, also after the mask zeroed a component); the
 tile it points to is a wall (only without the action mask) or holds a tank; or that tile is
 free and it still did not move, which on a map with ``move_interval`` 1 means another tank
-wanted the same tile (neither moves). Beside that, what the policy itself asked for (its action
+wanted the same tile and won it (the game draws one claimant; before commit b5d195d neither moved). Beside that, what the policy itself asked for (its action
 before the noise and the mask): a direction that shrinks the Manhattan distance to the nearest
 point, another direction, or the dead zone. ``--by-distance`` also splits the outcomes by the
 tank's distance (tiles) to the nearest point.

@@ -345,10 +345,7 @@ class Game:
             r, c = tank.row + ROW_STEP[direction], tank.col + COL_STEP[direction]
             if self.blocked[r + 1][c + 1] or self.tank_at[r][c] >= 0:
                 continue
-            if (r, c) in claims:
-                claims[(r, c)].append(tank)
-            else:
-                claims[(r, c)] = [tank]
+            claims.setdefault((r, c), []).append(tank)
         for (r, c), claimants in claims.items():
             # a contested tile goes to one claimant at random: if neither moved, two deterministic
             # policies that want the same tile would wait for each other for the rest of the episode
