@@ -122,6 +122,22 @@ def test_same_seed_same_first_episodes_different_seed_different(num_envs, tmp_pa
     assert first != other
 
 
+def test_checkpoints_do_not_change_the_run(tmp_path):
+    """A run with --checkpoint-interval logs what the same run without it logs (docs/results.md's Fig. 6
+    MASTD3 simple_spread runs are also Fig. 5's: they were made with checkpoints)."""
+    def logged(folder, *extra):
+        folder.mkdir()
+        run_dir, _ = run_script("mastd3", "simple_spread", folder, "--seed", "3", *extra)
+        events = scalars(run_dir)
+        return {tag: [(e.step, e.value) for e in events.Scalars(tag)]
+                for tag in events.Tags()["scalars"] if tag != "charts/SPS"}
+
+    plain, checkpointed = logged(tmp_path / "a"), logged(tmp_path / "b", "--checkpoint-interval", "200")
+    assert len(list((tmp_path / "b" / "runs").glob("*/checkpoints/step_*.cleanrl_model"))) == 3
+    assert {"losses/qf1_loss", "eval/episodic_return"} <= plain.keys()
+    assert checkpointed == plain
+
+
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_help_documents_every_argument(script, capsys):
     module = importlib.import_module(f"cleanrl_marl.{script}")
