@@ -35,8 +35,9 @@ SUMMARY_KEYS = ("charts/episodic_return", "charts/episodic_length", "charts/SPS"
                 "eval/", "qbias/")  # a trailing "/" takes every key under it
 CONFIDENCE = 0.95
 DISPLAY_NAMES = {"maddpg": "MADDPG", "matd3": "MATD3", "m2atd3": "M2ATD3", "mastd3": "MASTD3", "mathd3": "MATHD3"}
-FINAL_KEYS = {"train": "charts/episodic_return", "eval": "eval/episodic_return"}
-FINAL_EPISODES = {"train": 1000, "eval": 50}
+FINAL_KEYS = {"train": "charts/episodic_return", "eval": "eval/episodic_return", "bias": "qbias/bias"}
+FINAL_EPISODES = {"train": 1000, "eval": 50, "bias": 5}  # bias: checkpoints (the Q-bias tool's points)
+FINAL_UNITS = {"train": "episodes", "eval": "episodes", "bias": "checkpoints"}
 
 
 # ---------------------------------------------------------------- summaries: event files -> CSV -> RunSummary
@@ -253,6 +254,19 @@ def bootstrap_test(a: Sequence[float], b: Sequence[float], confidence: float = C
     return Comparison("bootstrap", a.mean(), b.mean(), float(low), float(high), float(p_value), confidence)
 
 
+def one_sample_test(a: Sequence[float], value: float, confidence: float = CONFIDENCE) -> Comparison:
+    """Student's one-sample t-test of "mean(a) differs from a fixed value", with the t-interval of the difference."""
+    from scipy import stats
+
+    a = np.asarray(a, dtype=np.float64)
+    if len(a) < 2:
+        return Comparison("one-sample t", a.mean(), value, math.nan, math.nan, math.nan, confidence)
+    mean, half_width = mean_ci(a, confidence)
+    p_value = float(stats.ttest_1samp(a, value).pvalue) if a.std() > 0 else float(mean != value)
+    return Comparison("one-sample t", mean, value, mean - value - half_width, mean - value + half_width, p_value,
+                      confidence)
+
+
 TESTS = {"welch": welch_test, "bootstrap": bootstrap_test}
 
 
@@ -316,6 +330,10 @@ class FigureSpec:
 FIGURES = {
     "fig5": FigureSpec("Q-value estimate and true value (Fig. 5)", ("qbias/estimate", "qbias/true_value"),
                        "Q value", ("env", "algorithm"), (), final=None),
+    # Fig. 5's claims on the bias itself: its sign per algorithm (against 0) and M2ATD3 / MASTD3 beside MATD3
+    "fig5_bias": FigureSpec("Q-value bias: estimate - true value (Fig. 5)", ("qbias/bias",), "Q estimate - true value",
+                            ("env",), ("algorithm",), final="bias",
+                            claims=("maddpg>0", "0>matd3", "0>m2atd3", "0>mastd3", "m2atd3>matd3", "mastd3>matd3")),
     "fig6": FigureSpec("Team return on the MPE tasks (Fig. 6)", ("charts/episodic_return",), "episodic team return",
                        ("env",), ("algorithm",), claims=("m2atd3>matd3", "mastd3>matd3", "matd3>maddpg")),
     "fig7": FigureSpec("M2ATD3's alpha (Fig. 7)", ("charts/episodic_return",), "episodic team return",
@@ -445,7 +463,9 @@ class Verdict:
 
 
 def parse_claim(claim: str) -> tuple[str, str]:
-    """``"m2atd3>matd3"`` -> ``("m2atd3", "matd3")``: the line that should be higher, and the other."""
+    """``"m2atd3>matd3"`` -> ``("m2atd3", "matd3")``: the line that should be higher, and the other.
+
+    One side may be a number (``"maddpg>0"``): the line against that value (a one-sample test)."""
     better, sep, worse = claim.partition(">")
     if not sep or not better.strip() or not worse.strip() or ">" in worse:
         raise ValueError(f"bad claim {claim!r}: expected A>B with A and B line labels (e.g. m2atd3>matd3)")
@@ -480,7 +500,7 @@ def evaluate_figure(summaries: Sequence[RunSummary], spec: FigureSpec, test: str
     all_labels = {label.lower() for finals in result.finals.values() for label in finals}
     for claim in spec.claims:
         better, worse = parse_claim(claim)
-        missing = [label for label in (better, worse) if label.lower() not in all_labels]
+        missing = [label for label in (better, worse) if label.lower() not in all_labels and _number(label) is None]
         if missing:
             problem = f"claim {claim!r}: no line labelled {missing} (lines: {sorted(all_labels)})"
             if strict_claims:
@@ -489,10 +509,24 @@ def evaluate_figure(summaries: Sequence[RunSummary], spec: FigureSpec, test: str
             continue
         for panel, finals in result.finals.items():
             by_label = {label.lower(): values for label, values in finals.items()}
-            if better.lower() in by_label and worse.lower() in by_label:
+            if _number(worse) is not None and better.lower() in by_label:  # "line > value"
+                comparison = one_sample_test(by_label[better.lower()], _number(worse))
+            elif _number(better) is not None and worse.lower() in by_label:  # "value > line": the line's side
+                line_test = one_sample_test(by_label[worse.lower()], _number(better))
+                comparison = Comparison(line_test.test, line_test.mean_b, line_test.mean_a, -line_test.high,
+                                        -line_test.low, line_test.p_value, line_test.confidence)
+            elif better.lower() in by_label and worse.lower() in by_label:
                 comparison = TESTS[test](by_label[better.lower()], by_label[worse.lower()])
-                result.verdicts.append(Verdict(_claim_text(better, worse), panel, comparison))
+            else:
+                continue
+            result.verdicts.append(Verdict(_claim_text(better, worse), panel, comparison))
     return result
+
+
+def _number(label: str) -> float | None:
+    """A claim side that is a number (``"0"``), else None."""
+    value = _as_number(label)
+    return value if math.isfinite(value) else None
 
 
 def _claim_text(better: str, worse: str) -> str:
@@ -506,7 +540,7 @@ def markdown_report(result: FigureResult, spec: FigureSpec) -> str:
     """The final-value table (mean and CI over runs, each run's value) and the verdicts, as markdown."""
     if spec.final is None:
         return ""
-    lines = [f"Final value: mean of `{spec.final_key}` over the last {spec.episodes} episodes of each run; "
+    lines = [f"Final value: mean of `{spec.final_key}` over the last {spec.episodes} {FINAL_UNITS[spec.final]} of each run; "
              f"mean over runs +- {CONFIDENCE:.0%} t-interval.", "",
              "| panel | line | runs | final value | per run |", "|---|---|---|---|---|"]
     for panel, finals in result.finals.items():

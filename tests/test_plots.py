@@ -222,3 +222,31 @@ def test_fig5_draws_estimate_and_true_value_per_algorithm(tmp_path, capsys):
     np.testing.assert_allclose(matd3["estimate"].mean - matd3["true value"].mean, -2.0, rtol=1e-5)
     plots.main(["fig5", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
     assert (tmp_path / "out" / "fig5.svg").exists() and not (tmp_path / "out" / "fig5.md").exists()
+
+
+def test_fig5_bias_judges_the_sign_of_each_bias_and_the_differences(tmp_path, capsys):
+    """Bias -2 (seeds -2.5, -2, -1.5) for MATD3 below 0, +3 for MADDPG above it, M2ATD3's -0.1 not separable from 0."""
+    summaries = tmp_path / "summaries"
+    summaries.mkdir()
+    steps = np.arange(1, 8) * 100_000
+    for algorithm, bias in (("maddpg", 3.0), ("matd3", -2.0), ("m2atd3", -0.1)):
+        for seed in (1, 2, 3):
+            # the last 5 checkpoints hold the bias; the first two are far off and must not count
+            values = np.r_[50.0, 50.0, np.full(5, bias + (seed - 2) / 2)]
+            write_summary(tmp_path, summaries, "simple_spread", algorithm, seed, values, steps=steps, key="qbias/bias")
+    spec = plots.FIGURES["fig5_bias"]
+    result = plots.evaluate_figure(plots.load_summaries(summaries), spec)
+    finals = result.finals["simple_spread"]
+    np.testing.assert_allclose(finals["MATD3"], [-2.5, -2.0, -1.5])
+    verdicts = {v.claim: v.comparison for v in result.verdicts}
+    assert verdicts["MADDPG > 0"].verdict == "held" and verdicts["0 > MATD3"].verdict == "held"
+    assert verdicts["0 > M2ATD3"].verdict == "not separable at this budget"
+    assert verdicts["M2ATD3 > MATD3"].verdict == "held"
+    # the one-sample interval: mean 2 (for 0 - MATD3) +- t(0.975, 2) * 0.5 / sqrt(3)
+    half = T_975_DOF2 * 0.5 / math.sqrt(3)
+    assert verdicts["0 > MATD3"].low == pytest.approx(2.0 - half) and verdicts["0 > MATD3"].high == pytest.approx(2.0 + half)
+    assert verdicts["0 > MATD3"].mean_a == 0.0 and verdicts["0 > MATD3"].mean_b == pytest.approx(-2.0)
+    assert any("mastd3" in problem.lower() for problem in result.not_judged)  # no MASTD3 runs: listed, not judged
+    plots.main(["fig5_bias", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
+    report = (tmp_path / "out" / "fig5_bias.md").read_text()
+    assert "over the last 5 checkpoints" in report and "0 > MATD3 on simple_spread: held (one-sample t" in report
