@@ -403,7 +403,8 @@ def _format_steps(x: float, _position=None) -> str:
 
 
 def draw_figure(bands: Mapping[str, Mapping[str, Band]], out_stem: str | Path, title: str, ylabel: str,
-                xlabel: str = "env steps", floors: Mapping[str, float] | None = None) -> list[Path]:
+                xlabel: str = "env steps", floors: Mapping[str, float] | None = None,
+                floor_label: str = "random policy") -> list[Path]:
     """Draw one panel per entry of ``bands`` (panel -> line label -> band) and save it as PNG and SVG.
 
     ``floors`` draws a dashed reference line (e.g. a random policy's return) in the named panels."""
@@ -423,7 +424,7 @@ def draw_figure(bands: Mapping[str, Mapping[str, Band]], out_stem: str | Path, t
             ax.plot(band.steps, band.mean, color=colors[label], label=f"{label} (n={band.runs})", linewidth=1.6)
             ax.fill_between(band.steps, band.low, band.high, color=colors[label], alpha=0.2, linewidth=0)
         if floors and panel in floors:
-            ax.axhline(floors[panel], color="grey", linestyle="--", linewidth=1, label="random policy")
+            ax.axhline(floors[panel], color="grey", linestyle="--", linewidth=1, label=floor_label)
         ax.set_title(panel)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
@@ -591,6 +592,7 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
                         help="keep only these runs (several values of a field: give it several times)")
     parser.add_argument("--floor", nargs="+", default=[], metavar="PANEL=VALUE",
                         help="a dashed reference line in a panel, e.g. simple_spread=-75.9")
+    parser.add_argument("--floor-label", default="random policy", help="the reference line's legend entry")
     parser.add_argument("--defaults", nargs="+", default=[], metavar="NAME=VALUE",
                         help="a grid argument's value for runs that did not set it (the script's default), "
                              "e.g. alpha=0.5 to add default M2ATD3 runs to Fig. 7's alpha=0.5 line")
@@ -604,7 +606,8 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
                       tuple(preset.claims if args.claims is None else args.claims) if args.final != "none" else ())
     defaults = dict(parse_pairs(args.defaults, "--defaults"))
     result = evaluate_figure(load_summaries(args.summaries, only, defaults), spec, args.test, strict_claims=args.claims is not None)
-    paths = draw_figure(result.bands, args.out / args.name, spec.title, spec.ylabel, floors=floors)
+    paths = draw_figure(result.bands, args.out / args.name, spec.title, spec.ylabel, floors=floors,
+                        floor_label=args.floor_label)
     report = markdown_report(result, spec)
     if report:
         paths.append(args.out / f"{args.name}.md")
