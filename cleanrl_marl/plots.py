@@ -262,7 +262,7 @@ def one_sample_test(a: Sequence[float], value: float, confidence: float = CONFID
     if len(a) < 2:
         return Comparison("one-sample t", a.mean(), value, math.nan, math.nan, math.nan, confidence)
     mean, half_width = mean_ci(a, confidence)
-    p_value = float(stats.ttest_1samp(a, value).pvalue) if a.std() > 0 else float(mean != value)
+    p_value = float(stats.ttest_1samp(a, value).pvalue) if a.std() > 0 else float(mean == value)  # exact
     return Comparison("one-sample t", mean, value, mean - value - half_width, mean - value + half_width, p_value,
                       confidence)
 
@@ -470,6 +470,8 @@ def parse_claim(claim: str) -> tuple[str, str]:
     better, sep, worse = claim.partition(">")
     if not sep or not better.strip() or not worse.strip() or ">" in worse:
         raise ValueError(f"bad claim {claim!r}: expected A>B with A and B line labels (e.g. m2atd3>matd3)")
+    if _number(better.strip()) is not None and _number(worse.strip()) is not None:
+        raise ValueError(f"bad claim {claim!r}: both sides are numbers; one must be a line label")
     return better.strip(), worse.strip()
 
 
@@ -578,6 +580,7 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
     parser.add_argument("--out", type=Path, default=Path("benchmark") / "figures",
                         help="folder of FIGURE.png, FIGURE.svg and FIGURE.md (default benchmark/figures)")
     parser.add_argument("--name", default=figure, help="file name of the outputs, without suffix")
+    parser.add_argument("--title", default=preset.title, help="the figure's title (default: the preset's)")
     parser.add_argument("--keys", nargs="+", default=list(preset.keys), help="the curves' keys")
     parser.add_argument("--lines", nargs="*", default=list(preset.line_by), help="fields that make the lines")
     parser.add_argument("--panels", nargs="+", default=list(preset.panel_by), help="fields that make the panels")
@@ -601,7 +604,7 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
     for name, value in parse_pairs(args.only, "--only"):
         only[name].append(value)
     floors = {panel: float(value) for panel, value in parse_pairs(args.floor, "--floor")}
-    spec = FigureSpec(preset.title, tuple(args.keys), preset.ylabel, tuple(args.panels), tuple(args.lines),
+    spec = FigureSpec(args.title, tuple(args.keys), preset.ylabel, tuple(args.panels), tuple(args.lines),
                       None if args.final == "none" else args.final, args.final_episodes,
                       tuple(preset.claims if args.claims is None else args.claims) if args.final != "none" else ())
     defaults = dict(parse_pairs(args.defaults, "--defaults"))

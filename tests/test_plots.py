@@ -193,6 +193,8 @@ def test_bad_claims_and_filters_are_named(fig6_summaries, tmp_path):
         plots.main(["fig6", "--summaries", str(fig6_summaries), "--out", str(tmp_path), "--claims", "matd3>ddpg"])
     with pytest.raises(ValueError, match="bad claim 'matd3'"):
         plots.parse_claim("matd3")
+    with pytest.raises(ValueError, match="bad claim '0>1': both sides are numbers"):
+        plots.parse_claim("0>1")
     with pytest.raises(ValueError, match="unknown test 'ttest'"):
         plots.evaluate_figure(summaries, plots.FIGURES["fig6"], test="ttest")
     with pytest.raises(SystemExit, match="no summary in .* matches"):
@@ -247,6 +249,9 @@ def test_fig5_bias_judges_the_sign_of_each_bias_and_the_differences(tmp_path, ca
     assert verdicts["0 > MATD3"].low == pytest.approx(2.0 - half) and verdicts["0 > MATD3"].high == pytest.approx(2.0 + half)
     assert verdicts["0 > MATD3"].mean_a == 0.0 and verdicts["0 > MATD3"].mean_b == pytest.approx(-2.0)
     assert any("mastd3" in problem.lower() for problem in result.not_judged)  # no MASTD3 runs: listed, not judged
+    # identical values: the difference is exact, significant unless it is 0
+    assert plots.one_sample_test([-2.0, -2.0, -2.0], 0.0).p_value == 0.0
+    assert plots.one_sample_test([-2.0, -2.0, -2.0], -2.0).p_value == 1.0
     plots.main(["fig5_bias", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
     report = (tmp_path / "out" / "fig5_bias.md").read_text()
     assert "over the last 5 checkpoints" in report and "0 > MATD3 on simple_spread: held (one-sample t" in report
