@@ -35,9 +35,11 @@ SUMMARY_KEYS = ("charts/episodic_return", "charts/episodic_length", "charts/SPS"
                 "eval/", "qbias/")  # a trailing "/" takes every key under it
 CONFIDENCE = 0.95
 DISPLAY_NAMES = {"maddpg": "MADDPG", "matd3": "MATD3", "m2atd3": "M2ATD3", "mastd3": "MASTD3", "mathd3": "MATHD3"}
-FINAL_KEYS = {"train": "charts/episodic_return", "eval": "eval/episodic_return", "bias": "qbias/bias"}
-FINAL_EPISODES = {"train": 1000, "eval": 50, "bias": 5}  # bias: checkpoints (the Q-bias tool's points)
-FINAL_UNITS = {"train": "episodes", "eval": "episodes", "bias": "checkpoints"}
+FINAL_KEYS = {"train": "charts/episodic_return", "eval": "eval/episodic_return", "bias": "qbias/bias",
+              "true_value": "qbias/true_value"}
+# bias, true_value: checkpoints (the Q-bias tool's points)
+FINAL_EPISODES = {"train": 1000, "eval": 50, "bias": 5, "true_value": 5}
+FINAL_UNITS = {"train": "episodes", "eval": "episodes", "bias": "checkpoints", "true_value": "checkpoints"}
 
 
 # ---------------------------------------------------------------- summaries: event files -> CSV -> RunSummary
@@ -334,6 +336,10 @@ FIGURES = {
     "fig5_bias": FigureSpec("Q-value bias: estimate - true value (Fig. 5)", ("qbias/bias",), "Q estimate - true value",
                             ("env",), ("algorithm",), final="bias",
                             claims=("maddpg>0", "0>matd3", "0>m2atd3", "0>mastd3", "m2atd3>matd3", "mastd3>matd3")),
+    # Fig. 5's last claim: the three new algorithms' policies have a higher true value than MADDPG's
+    "fig5_true": FigureSpec("True value of the policies (Fig. 5)", ("qbias/true_value",),
+                            "true value (discounted return)", ("env",), ("algorithm",), final="true_value",
+                            claims=("matd3>maddpg", "m2atd3>maddpg", "mastd3>maddpg")),
     "fig6": FigureSpec("Team return on the MPE tasks (Fig. 6)", ("charts/episodic_return",), "episodic team return",
                        ("env",), ("algorithm",), claims=("m2atd3>matd3", "mastd3>matd3", "matd3>maddpg")),
     "fig7": FigureSpec("M2ATD3's alpha (Fig. 7)", ("charts/episodic_return",), "episodic team return",
@@ -585,7 +591,7 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
     parser.add_argument("--lines", nargs="*", default=list(preset.line_by), help="fields that make the lines")
     parser.add_argument("--panels", nargs="+", default=list(preset.panel_by), help="fields that make the panels")
     parser.add_argument("--final", choices=[*FINAL_KEYS, "none"], default=preset.final or "none",
-                        help="final value from training episodes or evaluation episodes")
+                        help="final value from training episodes, evaluation episodes, or the last Q-bias checkpoints")
     parser.add_argument("--final-episodes", type=int, default=preset.final_episodes,
                         help=f"episodes a final value averages (default {FINAL_EPISODES})")
     parser.add_argument("--claims", nargs="*", default=None,

@@ -255,3 +255,20 @@ def test_fig5_bias_judges_the_sign_of_each_bias_and_the_differences(tmp_path, ca
     plots.main(["fig5_bias", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
     report = (tmp_path / "out" / "fig5_bias.md").read_text()
     assert "over the last 5 checkpoints" in report and "0 > MATD3 on simple_spread: held (one-sample t" in report
+
+
+def test_fig5_true_compares_the_last_true_values_with_maddpgs(tmp_path):
+    """True values -20 +- 1 (MADDPG), -15 (MATD3) and -20.2 (M2ATD3) over the last 5 checkpoints, after a far-off start."""
+    summaries = tmp_path / "summaries"
+    summaries.mkdir()
+    steps = np.arange(1, 8) * 100_000
+    for algorithm, level in (("maddpg", -20.0), ("matd3", -15.0), ("m2atd3", -20.2)):
+        for seed in (1, 2, 3):
+            values = np.r_[-60.0, -60.0, np.full(5, level + (seed - 2))]
+            write_summary(tmp_path, summaries, "simple_spread", algorithm, seed, values, steps=steps,
+                          key="qbias/true_value")
+    result = plots.evaluate_figure(plots.load_summaries(summaries), plots.FIGURES["fig5_true"])
+    np.testing.assert_allclose(result.finals["simple_spread"]["MATD3"], [-16.0, -15.0, -14.0])
+    verdicts = {v.claim: v.comparison.verdict for v in result.verdicts}
+    assert verdicts == {"MATD3 > MADDPG": "held", "M2ATD3 > MADDPG": "not separable at this budget"}
+    assert any("mastd3" in problem.lower() for problem in result.not_judged)
