@@ -101,9 +101,22 @@ def _hyperparameters(accumulator) -> dict[str, str]:
     return {row[0]: row[1] for row in rows if len(row) == 2}
 
 
+def _logged_argument(hyperparameters: Mapping[str, str], name: str, event_dir: str | Path) -> str:
+    field_name = name.replace("-", "_")  # --num-candidates is logged as num_candidates
+    if field_name not in hyperparameters:
+        raise ValueError(f"{event_dir}: the run logged no argument {name!r} "
+                         f"(it logged: {', '.join(sorted(hyperparameters)) or 'no arguments'})")
+    return hyperparameters[field_name]
+
+
 def summarize_events(event_dir: str | Path, metadata: Mapping[str, str] | None = None,
-                     bin_steps: int = DEFAULT_BIN_STEPS, keys: Sequence[str] = SUMMARY_KEYS) -> str:
-    """The CSV summary of one run's event folder: ``metadata`` plus the run's own arguments, and binned curves."""
+                     bin_steps: int = DEFAULT_BIN_STEPS, keys: Sequence[str] = SUMMARY_KEYS,
+                     grid_names: Sequence[str] = ()) -> str:
+    """The CSV summary of one run's event folder: ``metadata`` plus the run's own arguments, and binned curves.
+
+    ``grid_names`` (script arguments, e.g. ``("beta",)``) become the run's grid point, read from the
+    arguments the run logged, as the runner records the grid it swept.
+    """
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     if bin_steps < 1:
@@ -113,6 +126,8 @@ def summarize_events(event_dir: str | Path, metadata: Mapping[str, str] | None =
     hyperparameters = _hyperparameters(accumulator)
     header = {"env": hyperparameters.get("env", ""), "algorithm": hyperparameters.get("exp_name", ""),
               "seed": hyperparameters.get("seed", ""), **(metadata or {})}
+    if grid_names:
+        header["grid"] = " ".join(f"{name}={_logged_argument(hyperparameters, name, event_dir)}" for name in grid_names)
     for name in ("num_envs", "eval_episodes", "total_timesteps"):
         header.setdefault(name, hyperparameters.get(name, ""))
     header.setdefault("bin_steps", str(bin_steps))
@@ -633,13 +648,19 @@ def summarize_main(argv: Sequence[str]) -> None:
     parser.add_argument("--experiment", required=True, help="the summaries' folder name")
     parser.add_argument("--summaries", type=Path, default=Path("benchmark") / "summaries")
     parser.add_argument("--bin-steps", type=int, default=DEFAULT_BIN_STEPS)
+    parser.add_argument("--grid", nargs="+", default=[], metavar="NAME",
+                        help="script arguments that make the runs' grid point, read from each run's logged "
+                             "arguments (e.g. beta: the figures' --lines beta then splits the runs)")
     args = parser.parse_args(argv)
     folder = args.summaries / args.experiment
     folder.mkdir(parents=True, exist_ok=True)
     for event_dir in args.event_dirs:
-        text = summarize_events(event_dir, {"experiment": args.experiment}, args.bin_steps)
+        text = summarize_events(event_dir, {"experiment": args.experiment}, args.bin_steps, grid_names=args.grid)
         summary = parse_summary(text)
-        path = folder / f"{summary.field('env')}__{summary.field('algorithm')}__{summary.field('seed')}.csv"
+        # named as the runner names a run: <env>__<algorithm>__<seed>[__<name>=<value>...]
+        name = "__".join([summary.field("env"), summary.field("algorithm"), summary.field("seed"),
+                          *summary.metadata.get("grid", "").split()])
+        path = folder / f"{name}.csv"
         path.write_text(text)
         print(f"wrote {path}")
 

@@ -45,6 +45,22 @@ def fig6_summaries(tmp_path):
     return summaries
 
 
+def test_summarize_records_the_logged_grid_arguments_and_names_files_as_the_runner(tmp_path):
+    for beta in (0.1, 10.0):
+        write_events(tmp_path / "events" / f"b{beta}", "simple_spread", "mastd3", 3, np.zeros(len(STEPS)),
+                     beta=beta, num_candidates=50)
+    plots.main(["summarize", *map(str, sorted((tmp_path / "events").iterdir())), "--experiment", "sweep",
+                "--summaries", str(tmp_path / "summaries"), "--grid", "beta", "num-candidates"])
+    folder = tmp_path / "summaries" / "sweep"
+    assert sorted(p.name for p in folder.iterdir()) == ["simple_spread__mastd3__3__beta=0.1__num-candidates=50.csv",
+                                                        "simple_spread__mastd3__3__beta=10.0__num-candidates=50.csv"]
+    summaries = plots.load_summaries(folder)
+    assert sorted(s.field("beta") for s in summaries) == ["0.1", "10.0"]
+    assert {s.field("num-candidates") for s in summaries} == {"50"}
+    with pytest.raises(ValueError, match="logged no argument 'alpha'"):
+        plots.summarize_events(tmp_path / "events" / "b0.1", grid_names=["alpha"])
+
+
 def test_summary_bins_keys_and_reads_back_the_run(tmp_path):
     events = tmp_path / "run"
     write_events(events, "simple_spread", "matd3", 7, np.arange(len(STEPS)), reward_mode="sum")
