@@ -175,7 +175,8 @@ def load_summaries(folders: str | Path | Sequence[str | Path], only: Mapping[str
     folders = [folders] if isinstance(folders, (str, Path)) else list(folders)
     summaries = []
     for folder in folders:
-        paths = sorted(Path(folder).glob("*.csv"))
+        # <env>__<algorithm>__<seed>...: seed 10 after seed 9, so per-run lists read in seed order
+        paths = sorted(Path(folder).glob("*.csv"), key=lambda path: _natural_order(path.stem.replace("__", " ")))
         if not paths:
             raise FileNotFoundError(f"no summaries (*.csv) in {folder}")
         summaries += [read_summary(p) for p in paths]

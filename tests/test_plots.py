@@ -61,6 +61,14 @@ def test_summarize_records_the_logged_grid_arguments_and_names_files_as_the_runn
         plots.summarize_events(tmp_path / "events" / "b0.1", grid_names=["alpha"])
 
 
+def test_summaries_load_in_seed_order(tmp_path):
+    summaries = tmp_path / "summaries"
+    summaries.mkdir()
+    for seed in (10, 2, 1, 9):
+        write_summary(tmp_path, summaries, "simple_spread", "matd3", seed, np.full(len(STEPS), float(seed)))
+    assert [s.field("seed") for s in plots.load_summaries(summaries)] == ["1", "2", "9", "10"]
+
+
 def test_summary_bins_keys_and_reads_back_the_run(tmp_path):
     events = tmp_path / "run"
     write_events(events, "simple_spread", "matd3", 7, np.arange(len(STEPS)), reward_mode="sum")
