@@ -35,11 +35,28 @@ SUMMARY_KEYS = ("charts/episodic_return", "charts/episodic_length", "charts/SPS"
                 "eval/", "qbias/")  # a trailing "/" takes every key under it
 CONFIDENCE = 0.95
 DISPLAY_NAMES = {"maddpg": "MADDPG", "matd3": "MATD3", "m2atd3": "M2ATD3", "mastd3": "MASTD3", "mathd3": "MATHD3"}
-FINAL_KEYS = {"train": "charts/episodic_return", "eval": "eval/episodic_return", "bias": "qbias/bias",
-              "true_value": "qbias/true_value"}
-# bias, true_value: checkpoints (the Q-bias tool's points)
-FINAL_EPISODES = {"train": 1000, "eval": 50, "bias": 5, "true_value": 5}
-FINAL_UNITS = {"train": "episodes", "eval": "episodes", "bias": "checkpoints", "true_value": "checkpoints"}
+
+
+@dataclass(frozen=True)
+class FinalValue:
+    """What a run's final value averages: a logged key over its last ``points`` points (episodes or checkpoints)."""
+
+    key: str
+    points: int
+    unit: str
+
+
+FINAL_VALUES = {
+    "train": FinalValue("charts/episodic_return", 1000, "episodes"),
+    "eval": FinalValue("eval/episodic_return", 50, "episodes"),
+    "bias": FinalValue("qbias/bias", 5, "checkpoints"),  # the Q-bias tool's points
+    "true_value": FinalValue("qbias/true_value", 5, "checkpoints"),
+}
+
+
+def run_stem(env: str, algorithm: str, seed: str | int, grid: Sequence[str] = ()) -> str:
+    """A run's name and its summary's file stem: ``<env>__<algorithm>__<seed>[__<name>=<value>...]``."""
+    return "__".join([env, algorithm, str(seed), *grid])
 
 
 # ---------------------------------------------------------------- summaries: event files -> CSV -> RunSummary
@@ -330,19 +347,19 @@ class FigureSpec:
     ylabel: str
     panel_by: tuple[str, ...]
     line_by: tuple[str, ...]
-    final: str | None = "train"  # a FINAL_KEYS entry, or None for no table
-    final_episodes: int | None = None  # default: FINAL_EPISODES[final]
+    final: str | None = "train"  # a FINAL_VALUES entry, or None for no table
+    final_episodes: int | None = None  # default: FINAL_VALUES[final].points
     claims: tuple[str, ...] = ()
 
     @property
     def final_key(self) -> str:
         """The key whose last episodes give a run's final value."""
-        return FINAL_KEYS[self.final]
+        return FINAL_VALUES[self.final].key
 
     @property
     def episodes(self) -> int:
         """How many of the last episodes a final value averages."""
-        return self.final_episodes or FINAL_EPISODES[self.final]
+        return self.final_episodes or FINAL_VALUES[self.final].points
 
 
 FIGURES = {
@@ -565,7 +582,7 @@ def markdown_report(result: FigureResult, spec: FigureSpec) -> str:
     """The final-value table (mean and CI over runs, each run's value) and the verdicts, as markdown."""
     if spec.final is None:
         return ""
-    lines = [f"Final value: mean of `{spec.final_key}` over the last {spec.episodes} {FINAL_UNITS[spec.final]} of each run; "
+    lines = [f"Final value: mean of `{spec.final_key}` over the last {spec.episodes} {FINAL_VALUES[spec.final].unit} of each run; "
              f"mean over runs +- {CONFIDENCE:.0%} t-interval.", "",
              "| panel | line | runs | final value | per run |", "|---|---|---|---|---|"]
     for panel, finals in result.finals.items():
@@ -606,10 +623,11 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
     parser.add_argument("--keys", nargs="+", default=list(preset.keys), help="the curves' keys")
     parser.add_argument("--lines", nargs="*", default=list(preset.line_by), help="fields that make the lines")
     parser.add_argument("--panels", nargs="+", default=list(preset.panel_by), help="fields that make the panels")
-    parser.add_argument("--final", choices=[*FINAL_KEYS, "none"], default=preset.final or "none",
+    parser.add_argument("--final", choices=[*FINAL_VALUES, "none"], default=preset.final or "none",
                         help="final value from training episodes, evaluation episodes, or the last Q-bias checkpoints")
     parser.add_argument("--final-episodes", type=int, default=preset.final_episodes,
-                        help=f"episodes a final value averages (default {FINAL_EPISODES})")
+                        help="episodes (or checkpoints) a final value averages (default "
+                             f"{ {name: final.points for name, final in FINAL_VALUES.items()} })")
     parser.add_argument("--claims", nargs="*", default=None,
                         help=f"claims A>B to judge on each panel (default {' '.join(preset.claims) or 'none'})")
     parser.add_argument("--test", choices=list(TESTS), default="welch", help="the test of each claim")
@@ -658,10 +676,9 @@ def summarize_main(argv: Sequence[str]) -> None:
     for event_dir in args.event_dirs:
         text = summarize_events(event_dir, {"experiment": args.experiment}, args.bin_steps, grid_names=args.grid)
         summary = parse_summary(text)
-        # named as the runner names a run: <env>__<algorithm>__<seed>[__<name>=<value>...]
-        name = "__".join([summary.field("env"), summary.field("algorithm"), summary.field("seed"),
-                          *summary.metadata.get("grid", "").split()])
-        path = folder / f"{name}.csv"
+        stem = run_stem(summary.field("env"), summary.field("algorithm"), summary.field("seed"),
+                        summary.metadata.get("grid", "").split())
+        path = folder / f"{stem}.csv"
         path.write_text(text)
         print(f"wrote {path}")
 

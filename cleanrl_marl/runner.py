@@ -54,7 +54,7 @@ class Run:
     @property
     def name(self) -> str:
         """``<env>__<algorithm>__<seed>[__<name>=<value>...]``: the summary's file name without ``.csv``."""
-        return "__".join([self.env, self.algorithm, str(self.seed), *(f"{k}={v}" for k, v in self.grid_point)])
+        return plots.run_stem(self.env, self.algorithm, self.seed, [f"{k}={v}" for k, v in self.grid_point])
 
     def arguments(self) -> list[str]:
         """The script's command-line arguments (without the interpreter and the script path)."""
