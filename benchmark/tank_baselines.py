@@ -1,6 +1,6 @@
 """Random and greedy-scorer teams on tank_scoring, under the scripts' evaluation protocol.
 
-    python benchmark/tank_baselines.py [--seeds 1 2 3]
+    python benchmark/tank_baselines.py [--seeds 1 2 3] [--scenario my_map.xlsx] [--no-action-mask]
 
 The same envs as a training run's evaluations (``make_env("tank_scoring", 20)``: the paper's action
 mask applied, 20 episodes of 500 steps, one per env copy, reset with ``seed + 10000``) and the same
@@ -25,7 +25,8 @@ from tank_greedy import greedy_scorer_factory  # noqa: E402 (benchmark/ is the s
 def greedy_team(envs):
     """A joint policy for ``rollout``: one greedy scorer per tank and env copy (each remembers its last step)."""
     space = gymnasium.spaces.Box(-1.0, 1.0, (envs.observation_sizes[0],), np.float32)
-    scorers = [[greedy_scorer_factory(agent, space, None) for _ in range(envs.num_envs)] for agent in envs.agents]
+    layout = envs.observation_layouts[0]
+    scorers = [[greedy_scorer_factory(agent, space, None, layout) for _ in range(envs.num_envs)] for agent in envs.agents]
 
     def policy(observations):
         return [np.stack([scorer(obs) for scorer, obs in zip(per_agent, per_copy)]).astype(np.float32)
@@ -44,8 +45,10 @@ def random_team(envs, rng):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="training seeds whose eval envs to use")
+    parser.add_argument("--scenario", help="a scoring workbook instead of the shipped map")
+    parser.add_argument("--no-action-mask", action="store_true", help="as a run with --no-action-mask")
     args = parser.parse_args()
-    envs = make_env("tank_scoring", 20)
+    envs = make_env("tank_scoring", 20, scenario=args.scenario, action_mask=not args.no_action_mask)
     results = {"random": [], "greedy scorer": []}
     for seed in args.seeds:
         rng = np.random.default_rng(seed)

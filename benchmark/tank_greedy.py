@@ -36,19 +36,24 @@ STONE, BRICK, FRIENDS = (IMAGE_CHANNELS.index(name) for name in ("stone", "brick
 ALIVE, ROW, COL, REL_ROW, REL_COL = 0, 2, 3, 4, 5  # feature columns (tank.FEATURE_NAMES)
 
 
-def greedy_scorer_factory(agent: str, observation_space: Any, action_space: Any) -> Callable[[np.ndarray], np.ndarray]:
-    """Policy factory: ``policy(observation)`` drives toward the nearest active scoring point."""
-    layout = scoring_v0.parallel_env().observation_layout
+def greedy_scorer_factory(agent: str, observation_space: Any, action_space: Any,
+                          layout: Any = None) -> Callable[[np.ndarray], np.ndarray]:
+    """Policy factory: ``policy(observation)`` drives toward the nearest active scoring point.
+
+    ``layout``: the env's ``observation_layout`` (default: the shipped scoring map's)."""
+    layout = layout or scoring_v0.parallel_env().observation_layout
     if observation_space.shape != (layout.size,):
         raise ValueError(f"greedy_scorer_factory is for tank_scoring observations of size {layout.size}, "
                          f"got space shape {observation_space.shape} for agent {agent!r}")
     first_point = layout.slot_offset("points") // SLOT_WIDTH
+    n_points = dict(layout.slots)["points"]
     own = layout.slot_offset("friendly_tanks") // SLOT_WIDTH
     rng = np.random.default_rng(sum(agent.encode()))
     last_position = [None]
 
     def policy(observation: np.ndarray) -> np.ndarray:
         features, image = layout.split(observation)
+        features = features[: first_point + n_points]  # a status slot (rule observe_status) is not a point
         position = (features[own, ROW], features[own, COL])
         stuck, last_position[0] = position == last_position[0], position
         free = [d for d, (row, col) in enumerate(NEIGHBOURS) if not (image[STONE, row, col] or image[FRIENDS, row, col])]

@@ -52,6 +52,20 @@ def policy_from_actors(actors: Sequence[Callable], device: str | torch.device = 
     return policy
 
 
+def with_noise(policy: Policy, std: float, rng: np.random.Generator) -> Policy:
+    """``policy`` with Gaussian noise of standard deviation ``std`` added to every action, clipped to
+    [-1, 1]: the exploration of a training run (``--exploration-noise``), for evaluating it beside the
+    deterministic policy."""
+    if not std >= 0:
+        raise ValueError(f"noise standard deviation must be >= 0, got {std}")
+
+    def noisy(observations: list[np.ndarray]) -> list[np.ndarray]:
+        return [np.clip(action + rng.normal(0.0, std, action.shape), -1.0, 1.0).astype(np.float32)
+                for action in policy(observations)]
+
+    return noisy
+
+
 def rollout(policy: Policy, envs: VecEnv, seed: int | None = None,
             on_step: Callable[[VecEnv], None] | None = None) -> EpisodeStats:
     """One episode in every copy of ``envs`` under ``policy``, reset with ``seed``.
@@ -196,14 +210,18 @@ def make_eval_env(checkpoint: Checkpoint, num_envs: int, env_id: str | None = No
 
 
 def evaluate_checkpoint(path: str | Path, eval_episodes: int = 10, seed: int = 0,
-                        env_id: str | None = None) -> EpisodeStats:
-    """Run the checkpoint's deterministic policy for ``eval_episodes`` episodes (one per env copy)."""
+                        env_id: str | None = None, noise: float = 0.0) -> EpisodeStats:
+    """Run the checkpoint's deterministic policy for ``eval_episodes`` episodes (one per env copy);
+    with ``noise`` > 0, with Gaussian noise of that standard deviation on its actions (:func:`with_noise`)."""
     if eval_episodes <= 0:
         raise ValueError(f"eval_episodes must be positive, got {eval_episodes}")
     checkpoint = load_checkpoint(path)
     envs = make_eval_env(checkpoint, eval_episodes, env_id)
+    policy = checkpoint.policy()
+    if noise:
+        policy = with_noise(policy, noise, np.random.default_rng(seed))
     try:
-        return rollout(checkpoint.policy(), envs, seed=seed)
+        return rollout(policy, envs, seed=seed)
     finally:
         envs.close()
 
@@ -213,8 +231,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("checkpoint", help="path of a .cleanrl_model file written by --save-model")
     parser.add_argument("--episodes", type=int, default=10, help="number of evaluation episodes")
     parser.add_argument("--seed", type=int, default=0, help="seed of the evaluation envs")
+    parser.add_argument("--noise", type=float, default=0.0,
+                        help="standard deviation of Gaussian noise on the actions (0: the deterministic policy)")
     args = parser.parse_args(argv)
-    episodes = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed)
+    episodes = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed, noise=args.noise)
     returns = episodes.team_return
     print(f"{len(returns)} episodes: mean team return {np.mean(returns):.2f} +- {np.std(returns):.2f} (std)")
     winners = [outcome["winner"] for outcome in episodes.outcomes if outcome is not None]

@@ -6,13 +6,14 @@
 """
 
 from . import battle_v0, scoring_v0
-from .observation import FEATURE_NAMES, IMAGE_CHANNELS, SLOT_WIDTH, ObservationLayout
+from .observation import FEATURE_NAMES, IMAGE_CHANNELS, SLOT_WIDTH, STATUS_NAMES, ObservationLayout
 from .scenario import Scenario, ScenarioError, load_scenario
 
 __all__ = [
     "FEATURE_NAMES",
     "IMAGE_CHANNELS",
     "SLOT_WIDTH",
+    "STATUS_NAMES",
     "ObservationLayout",
     "Scenario",
     "ScenarioError",

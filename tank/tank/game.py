@@ -144,6 +144,11 @@ class Game:
         self._bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
         self._tank_teams = [team for team in (0, 1) for _ in scenario.spawns[team]]  # team of tanks[i]
         self._start = self._start_map()
+        # distance (tiles) from every tile to every point candidate: Manhattan, or the path around
+        # stone walls and bases (rule ``path_distance``); both depend on the scenario only
+        measure = _path_distances if self.rules.path_distance else _manhattan_distances
+        self._distance_arrays = {point: measure(scenario, point) for point in scenario.point_candidates}
+        self._distance_rows = {point: table.tolist() for point, table in self._distance_arrays.items()}
         self.rng = np.random.default_rng()
 
     # ------------------------------------------------------------------ reset
@@ -254,8 +259,14 @@ class Game:
     def _nearest_point_distance(self, tank: Tank) -> int:
         return self._point_distances()[tank.row][tank.col]
 
+    def point_distance(self, point: tuple[int, int], row: int, col: int) -> int:
+        """Distance in tiles from (row, col) to the point candidate ``point``: Manhattan, or with the
+        rule ``path_distance`` the shortest path around stone walls and bases (bricks count as
+        passable: a tank shoots through them); ``height * width`` where no such path exists."""
+        return self._distance_rows[point][row][col]
+
     def _point_distances(self) -> list[list[int]]:
-        """``[row][col]``: Manhattan distance (tiles) to the nearest active point, 0 without points.
+        """``[row][col]``: :meth:`point_distance` to the nearest active point, 0 without points.
         Points move only when collected, so the table is rebuilt only when ``points`` changed."""
         if self.points != self._measured_points:
             self._measure_point_distances()
@@ -263,12 +274,10 @@ class Game:
 
     def _measure_point_distances(self) -> None:
         self._measured_points = list(self.points)
-        rows, cols = np.arange(self.height)[:, None], np.arange(self.width)[None, :]
-        distance = np.zeros((self.height, self.width), dtype=np.int64)
-        for k, (r, c) in enumerate(self.points):
-            to_point = np.abs(rows - r) + np.abs(cols - c)
-            distance = to_point if k == 0 else np.minimum(distance, to_point)
-        self._distance_to_points = distance.tolist()
+        if not self.points:
+            self._distance_to_points = [[0] * self.width for _ in range(self.height)]
+            return
+        self._distance_to_points = np.minimum.reduce([self._distance_arrays[p] for p in self.points]).tolist()
 
     def _set_blocked(self, r: int, c: int, value: int) -> None:
         """Mark tile (r, c) as blocking tanks (1) or not (0), and update its neighbours' move masks."""
@@ -551,6 +560,36 @@ class Game:
             self.end_reason = "tanks_destroyed"
         elif self.step_count >= self.max_steps and not self.over:
             self.end_reason = "time_up"
+
+
+def _manhattan_distances(scenario: Scenario, point: tuple[int, int]) -> np.ndarray:
+    """int64 (height, width): Manhattan distance in tiles from every tile to ``point``."""
+    rows, cols = np.arange(scenario.height)[:, None], np.arange(scenario.width)[None, :]
+    return np.abs(rows - point[0]) + np.abs(cols - point[1])
+
+
+def _path_distances(scenario: Scenario, point: tuple[int, int]) -> np.ndarray:
+    """int64 (height, width): length in tiles of the shortest 4-neighbour path from every tile to
+    ``point`` that crosses no stone wall and no base (bricks are passable: a tank can shoot them
+    away); ``height * width`` on tiles from which no such path reaches ``point``."""
+    height, width = scenario.height, scenario.width
+    walls = (scenario.terrain == STONE).tolist()
+    for where in scenario.bases:
+        if where is not None:
+            walls[where[0]][where[1]] = True
+    distance = [[height * width] * width for _ in range(height)]
+    distance[point[0]][point[1]] = 0
+    frontier = [point]
+    while frontier:  # breadth first: every tile of the next ring is one tile further
+        ring = []
+        for r, c in frontier:
+            step = distance[r][c] + 1
+            for nr, nc in ((r - 1, c), (r, c + 1), (r + 1, c), (r, c - 1)):
+                if 0 <= nr < height and 0 <= nc < width and not walls[nr][nc] and distance[nr][nc] > step:
+                    distance[nr][nc] = step
+                    ring.append((nr, nc))
+        frontier = ring
+    return np.array(distance, dtype=np.int64)
 
 
 def _mark(views: np.ndarray, layer: int, team: int, row: int, col: int, value: float) -> None:

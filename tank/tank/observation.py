@@ -27,6 +27,9 @@ FEATURE_NAMES = (
     "face_up", "face_right", "face_down", "face_left", "cooldown",
 )
 SLOT_WIDTH = len(FEATURE_NAMES)
+STATUS_NAMES = (  # the own-status slot (rule observe_status), padded with zeros to SLOT_WIDTH
+    "blocked_up", "blocked_right", "blocked_down", "blocked_left", "time_left",
+)
 IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
 WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH
@@ -82,7 +85,8 @@ def observation_layout(scenario: Scenario) -> ObservationLayout:
 
     Tank slots: every team gets max(team sizes) slots, so red and blue observations have
     the same size; enemy slots exist only when both teams have tanks. Base slots (friendly
-    and enemy) exist when the map has any base. Point slots: ``active_points``.
+    and enemy) exist when the map has any base. Point slots: ``active_points``. With the rule
+    ``observe_status`` one last slot holds the observer's own status (:data:`STATUS_NAMES`).
     """
     team_size = max(len(s) for s in scenario.spawns)
     has_bases = any(b is not None for b in scenario.bases)
@@ -93,6 +97,7 @@ def observation_layout(scenario: Scenario) -> ObservationLayout:
         ("enemy_base", int(has_bases and two_teams)),
         ("enemy_tanks", team_size if two_teams else 0),
         ("points", scenario.rules.active_points),
+        ("status", int(scenario.rules.observe_status)),
     ]
     return ObservationLayout(tuple((name, count) for name, count in slots if count))
 
@@ -126,6 +131,7 @@ class ObservationBuilder:
         self._size, self._image_shape = self.layout.size, self.layout.image_shape
         self._own_slot = self.layout.slot_offset("friendly_tanks") // SLOT_WIDTH
         self._first_point_slot = self.layout.slot_offset("points") // SLOT_WIDTH if self.n_points else None
+        self._status_offset = self.layout.slot_offset("status") if scenario.rules.observe_status else None
         self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
         self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
         self._points: tuple[tuple[int, int], ...] | None = None  # the points the table holds
@@ -151,6 +157,8 @@ class ObservationBuilder:
                 rows += enemy + [self._zero_row] * (count - len(enemy))
             elif kind == "points":
                 rows += range(self._point_row, self._point_row + count)
+            elif kind == "status":  # filled per observer in observe()
+                rows.append(self._zero_row)
         return np.array(rows, dtype=np.intp)
 
     def _fill_table(self, game: Game) -> None:
@@ -200,7 +208,7 @@ class ObservationBuilder:
         if cached is None:
             rows = self._slot_rows[list(indices)]
             if orders is not None:
-                rows[:, self._first_point_slot :] = self._point_row + np.array(orders, dtype=np.intp)
+                rows[:, self._first_point_slot : self._first_point_slot + self.n_points] = self._point_row + np.array(orders, dtype=np.intp)
             if len(self._rows_cache) >= _ROWS_CACHE_SIZE:  # many points: many orders
                 self._rows_cache.clear()
             cached = self._rows_cache[key] = (rows, bool((rows == self._zero_row).any()))
@@ -225,6 +233,11 @@ class ObservationBuilder:
             relative[...] = relative * features[:, :, :1]
         out = np.empty((k, self._size), dtype=np.float32)
         out[:, :n_features] = features.reshape(k, n_features)
+        if self._status_offset is not None:
+            status = out[:, self._status_offset : self._status_offset + SLOT_WIDTH]
+            status[:] = 0.0
+            status[:, :4] = 1 - game.move_masks(indices)  # blocked: 1 where the wall mask is 0
+            status[:, 4] = (game.max_steps - game.step_count) / game.max_steps
         images = out[:, n_features:].reshape(k, *self._image_shape)
         views = game.views
         for j, index in enumerate(indices):
@@ -234,8 +247,8 @@ class ObservationBuilder:
         return out
 
     def _point_orders(self, game: Game, indices: list[int]) -> tuple[tuple[int, ...], ...]:
-        """For each observer, the indices into ``game.points`` nearest first (Manhattan distance in
-        tiles; a tie keeps the order of ``game.points``). Points are interchangeable, and with a
+        """For each observer, the indices into ``game.points`` nearest first (``game.point_distance``:
+        Manhattan or path distance in tiles; a tie keeps the order of ``game.points``). Points are interchangeable, and with a
         fixed order a policy would first have to learn which of its slots holds the nearest point."""
         points, tanks = game.points, game.tanks
         if points != self._ordered_points:  # points move only when collected: orders per tile until then
@@ -245,7 +258,7 @@ class ObservationBuilder:
             tile = (tanks[index].row, tanks[index].col)
             order = order_at.get(tile)
             if order is None:
-                distances = [abs(r - tile[0]) + abs(c - tile[1]) for r, c in points]
+                distances = [game.point_distance(point, *tile) for point in points]
                 order = order_at[tile] = tuple(sorted(range(len(points)), key=distances.__getitem__))
             orders.append(order)
         return tuple(orders)

@@ -105,6 +105,14 @@ RULES: dict[str, Rule] = {
     ),
     "bullets_collide": Rule(bool, True, None, "1: bullets of opposing teams that meet destroy each other"),
     "shared_reward": Rule(bool, False, None, "1: every tank receives the sum of its team's rewards"),
+    "path_distance": Rule(
+        bool, False, None,
+        "1: the point distance (shaping, nearest-first order) is the path length around stone walls and bases; "
+        "0: the Manhattan distance",
+    ),
+    "observe_status": Rule(
+        bool, False, None, "1: observations end with a status slot: the 4 blocked-direction bits and the time left"
+    ),
 }
 
 
@@ -130,6 +138,8 @@ class Rules:
     friendly_fire: bool = False
     bullets_collide: bool = True
     shared_reward: bool = False
+    path_distance: bool = False
+    observe_status: bool = False
 
 
 assert {f.name for f in dataclasses.fields(Rules)} == set(RULES), "Rules and RULES must list the same keys"

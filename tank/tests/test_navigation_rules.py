@@ -1,0 +1,115 @@
+"""The rules that help a policy navigate: path-distance shaping and the own-status slot."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tank.game import Game
+from tank.observation import SLOT_WIDTH, STATUS_NAMES, ObservationBuilder
+
+# joystick actions [move_x, move_y, shoot]
+UP, RIGHT, DOWN, LEFT, STAY = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1), (0, 0, -1)
+
+# the tank below a stone wall, the only candidate above it: straight up is blocked, the path goes
+# around the wall's right end. Two candidates so that one point can be active.
+WALL_MAP = """
+P....
+.....
+SSS..
+.R...
+....P
+"""
+
+
+def game_on(make_scenario, text, rules, points=None) -> Game:
+    """A reset game on ``text``; with ``points``, the first seed whose draw puts them on the map."""
+    game = Game(make_scenario(text, rules={"active_points": 1, **rules}))
+    for seed in range(100):
+        game.reset(np.random.default_rng(seed))
+        if points is None or game.points == list(points):
+            return game
+    raise AssertionError(f"no seed below 100 draws the points {points}")
+
+
+def step(game, action) -> float:
+    return game.step(np.array([action], dtype=np.float32))[0]
+
+
+def test_path_distance_goes_around_stone_and_through_brick(make_scenario):
+    manhattan = game_on(make_scenario, WALL_MAP, {"path_distance": 0})
+    path = game_on(make_scenario, WALL_MAP, {"path_distance": 1})
+    point = (0, 0)
+    assert manhattan.point_distance(point, 3, 1) == 4
+    # (3,1) -> (3,2) -> (3,3) -> (2,3) -> (1,3) -> (1,2) -> (1,1) -> (1,0) -> (0,0): 8 tiles around the wall
+    assert path.point_distance(point, 3, 1) == 8
+    assert path.point_distance(point, 1, 1) == 2  # above the wall both measures agree
+    bricks = game_on(make_scenario, WALL_MAP.replace("SSS", "WWW"), {"path_distance": 1})
+    assert bricks.point_distance(point, 3, 1) == 4  # a brick can be shot away: it is no detour
+
+
+def test_path_distance_of_an_enclosed_tile_is_height_times_width(make_scenario):
+    enclosed = """
+P....
+.....
+SSS..
+.RS..
+SSS.P
+"""
+    game = game_on(make_scenario, enclosed, {"path_distance": 1})
+    assert game.point_distance((0, 0), 3, 1) == 25
+    assert game.point_distance((4, 4), 3, 1) == 25
+
+
+def test_path_shaping_rewards_the_detour_that_manhattan_shaping_punishes(make_scenario):
+    rules = {"reward_point": 0.0, "reward_point_distance": 1.0}
+    for path_distance, expected in ((0, [-1.0, -1.0, 1.0, 1.0]), (1, [1.0, 1.0, 1.0, 1.0])):
+        game = game_on(make_scenario, WALL_MAP, {**rules, "path_distance": path_distance}, points=[(0, 0)])
+        rewards = [step(game, move) for move in (RIGHT, RIGHT, UP, UP)]  # to (3,3), then up beside the wall
+        assert rewards == expected, path_distance
+
+
+def nearest_point(game) -> tuple[int, int]:
+    builder = ObservationBuilder(game.scenario)
+    features, _ = builder.layout.split(builder.observe(game, [0]))
+    row, col = features[0, builder.layout.slot_offset("points") // SLOT_WIDTH, 2:4]
+    return round(row * (game.height - 1)), round(col * (game.width - 1))
+
+
+def test_points_are_ordered_by_the_rule_s_distance(make_scenario):
+    # from the tank at (3,1): (0,0) is 4 tiles Manhattan and 8 by path, (4,4) is 4 either way
+    two_points = {"active_points": 2}
+    for path_distance in (0, 1):
+        for points in ([(0, 0), (4, 4)], [(4, 4), (0, 0)]):
+            game = game_on(make_scenario, WALL_MAP.replace("P....\n.....", "P....\n...P."),
+                           {**two_points, "path_distance": path_distance}, points=points)
+            # Manhattan: a tie, the order of game.points stays; path: (4,4) is nearer
+            assert nearest_point(game) == (points[0] if not path_distance else (4, 4)), (path_distance, points)
+
+
+def test_status_slot_holds_the_blocked_bits_of_the_mask_and_the_time_left(make_scenario):
+    text = """
+.....
+.SW..
+.SR..
+..S..
+....P
+"""
+    game = Game(make_scenario(text, rules={"observe_status": 1, "max_steps": 10}))
+    game.reset(np.random.default_rng(0))
+    builder = ObservationBuilder(game.scenario)
+    assert builder.layout.slots[-1] == ("status", 1)
+    offset = builder.layout.slot_offset("status")
+    blocked = [(1, 0, 1, 1), (0, 0, 0, 0), (0, 0, 0, 1), (0, 0, 1, 0), (1, 0, 1, 0)]  # up, right, down, left
+    for steps_done, (move, expected) in enumerate(zip((STAY, RIGHT, DOWN, DOWN, LEFT), blocked)):
+        if steps_done:
+            step(game, move)
+        status = builder.observe(game, [0])[0, offset : offset + SLOT_WIDTH]
+        np.testing.assert_array_equal(status[:4], expected)
+        np.testing.assert_array_equal(status[:4], 1 - game.move_mask(0))  # the mask's bits, inverted
+        assert status[STATUS_NAMES.index("time_left")] == np.float32((10 - steps_done) / 10)
+        assert not status[len(STATUS_NAMES):].any()
+
+
+def test_without_the_rules_the_observation_is_the_paper_s(make_scenario):
+    game = Game(make_scenario(WALL_MAP, rules={"active_points": 1}))
+    assert [kind for kind, _ in ObservationBuilder(game.scenario).layout.slots] == ["friendly_tanks", "points"]
