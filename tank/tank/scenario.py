@@ -72,67 +72,107 @@ DEFAULT_UNITS: dict[str, UnitType] = {
 _UNIT_ROWS = ("tank", "base") + tuple(f"{t}_{k}" for t in TEAM_NAMES for k in ("tank", "base"))
 
 
+_KIND_NAMES = {bool: "0 or 1", int: "whole number", float: "number"}
+
+
 @dataclass(frozen=True)
 class Rule:
-    """One entry of the rules sheet: its type, default, lower bound and meaning."""
+    """One rule of the rules sheet: its default (whose type, bool, int or float, is the rule's),
+    the bounds of its value (None: no bound; switches have none) and its meaning."""
 
-    type: type
     default: Any
-    minimum: float | None
     description: str
+    minimum: float | None = None
+    maximum: float | None = None
+
+    @property
+    def type(self) -> type:
+        return type(self.default)
+
+    def allowed(self) -> str:
+        """The values the rule takes, in words (the docs table's "allowed" column)."""
+        if self.type is bool:
+            return "0 or 1"
+        low = "" if self.minimum is None else f"{_plain(self.minimum)} <= "
+        high = "" if self.maximum is None else f" <= {_plain(self.maximum)}"
+        return f"{low}{_KIND_NAMES[self.type]}{high}"
 
 
-RULES: dict[str, Rule] = {
-    "max_steps": Rule(int, 500, 1, "episode length in steps (truncation)"),
-    "active_points": Rule(int, 0, 0, "scoring points on the map at once (0 = no points)"),
-    "reward_point": Rule(float, 2.0, None, "reward to a tank that touches a scoring point"),
-    "reward_point_distance": Rule(
-        float, 0.1, None, "reward per tile that a tank's distance to the nearest point shrinks (dense shaping)"
-    ),
-    "reward_damage": Rule(float, 0.1, None, "reward to the shooter per HP of damage to an enemy tank"),
-    "reward_kill": Rule(float, 1.0, None, "reward to the shooter for destroying an enemy tank"),
-    "reward_base_damage": Rule(float, 0.2, None, "reward to the shooter per HP of damage to the enemy base"),
-    "reward_base_destroyed": Rule(float, 2.0, None, "reward to the shooter for destroying the enemy base"),
-    "reward_damage_taken": Rule(float, -0.1, None, "reward to a tank per HP it loses"),
-    "reward_death": Rule(float, -1.0, None, "reward to a tank when it is destroyed"),
-    "reward_win": Rule(float, 5.0, None, "reward to every live tank of the winning team"),
-    "reward_loss": Rule(float, -5.0, None, "reward to every live tank of the losing team"),
-    "reward_draw": Rule(float, 0.0, None, "reward to every live tank when the episode ends without a winner"),
-    "win_destroy_tanks": Rule(bool, True, None, "1: a team wins when every enemy tank is destroyed"),
-    "win_destroy_base": Rule(bool, True, None, "1: a team wins when the enemy base is destroyed"),
-    "friendly_fire": Rule(
-        bool, False, None, "1: bullets damage own-team tanks and base (0: they are stopped harmlessly)"
-    ),
-    "bullets_collide": Rule(bool, True, None, "1: bullets of opposing teams that meet destroy each other"),
-    "shared_reward": Rule(bool, False, None, "1: every tank receives the sum of its team's rewards"),
-}
+def _plain(number: float) -> str:
+    """``1000000`` as "1,000,000", ``0.5`` as "0.5"."""
+    return f"{int(number):,}" if number == int(number) else f"{number:g}"
+
+
+def _rule(default: Any, description: str, minimum: float | None = None, maximum: float | None = None) -> Any:
+    """A field of :class:`Rules`: the rule's default, meaning and bounds, kept in its metadata."""
+    return dataclasses.field(default=default, metadata={"rule": Rule(default, description, minimum, maximum)})
+
+
+# Bounds keep every reward and the state finite (a reward is at most REWARD_LIMIT x HP_LIMIT per
+# event) and a step fast (observation slots grow with active_points).
+REWARD_LIMIT = 1e6
+HP_LIMIT = 1e6
+MAX_ACTIVE_POINTS = 100
+MAX_EPISODE_STEPS = 1_000_000
+_R = (-REWARD_LIMIT, REWARD_LIMIT)
 
 
 @dataclass(frozen=True)
 class Rules:
-    """Values of the rules sheet (the paper's "rule editing"); see :data:`RULES`."""
+    """The rules sheet (the paper's "rule editing"). Each field is one rule, written once: its
+    default, meaning and bounds (:func:`_rule`); the workbook loader, the template writer and
+    the docs table (:func:`rules_table`) read them from here through :data:`RULES`.
 
-    max_steps: int = 500
-    active_points: int = 0
-    reward_point: float = 2.0
-    reward_point_distance: float = 0.1
-    reward_damage: float = 0.1
-    reward_kill: float = 1.0
-    reward_base_damage: float = 0.2
-    reward_base_destroyed: float = 2.0
-    reward_damage_taken: float = -0.1
-    reward_death: float = -1.0
-    reward_win: float = 5.0
-    reward_loss: float = -5.0
-    reward_draw: float = 0.0
-    win_destroy_tanks: bool = True
-    win_destroy_base: bool = True
-    friendly_fire: bool = False
-    bullets_collide: bool = True
-    shared_reward: bool = False
+    To add a rule, add one field here (its default's type, bool, int or float, is the rule's
+    type) and read it where the game uses it; then paste ``python -m tank.scenario_cli rules``
+    into docs/tank.md (a test checks that the docs table matches).
+
+    Values are checked where a ``Rules`` is made (workbook, template or code), with the
+    workbook's messages: a bad value raises :class:`ScenarioError` naming the field.
+    """
+
+    max_steps: int = _rule(500, "episode length in steps (truncation)", 1, MAX_EPISODE_STEPS)
+    active_points: int = _rule(
+        0, "scoring points on the map at once (0 = no points; fewer than the map's P cells)", 0, MAX_ACTIVE_POINTS
+    )
+    reward_point: float = _rule(2.0, "reward to a tank that touches a scoring point", *_R)
+    reward_point_distance: float = _rule(
+        0.1, "reward per tile that a tank's distance to the nearest point shrinks (negative when it grows)", *_R
+    )
+    reward_damage: float = _rule(0.1, "reward to the shooter per HP of damage to an enemy tank", *_R)
+    reward_kill: float = _rule(1.0, "reward to the shooter for destroying an enemy tank", *_R)
+    reward_base_damage: float = _rule(0.2, "reward to the shooter per HP of damage to the enemy base", *_R)
+    reward_base_destroyed: float = _rule(2.0, "reward to the shooter for destroying the enemy base", *_R)
+    reward_damage_taken: float = _rule(-0.1, "reward to a tank per HP it loses (friendly fire included)", *_R)
+    reward_death: float = _rule(-1.0, "reward to a tank when it is destroyed", *_R)
+    reward_win: float = _rule(5.0, "reward to every live tank of the winning team at the end", *_R)
+    reward_loss: float = _rule(-5.0, "reward to every live tank of the losing team at the end", *_R)
+    reward_draw: float = _rule(
+        0.0, "reward to every live tank at a draw (both teams lost at once, or time up with two teams)", *_R
+    )
+    win_destroy_tanks: bool = _rule(True, "1: a team wins when every enemy tank is destroyed")
+    win_destroy_base: bool = _rule(True, "1: a team wins when the enemy base is destroyed")
+    friendly_fire: bool = _rule(False, "1: bullets damage own-team tanks and base (0: they are stopped harmlessly)")
+    bullets_collide: bool = _rule(True, "1: bullets of opposing teams that meet destroy each other")
+    shared_reward: bool = _rule(False, "1: every tank receives the sum of its team's rewards instead of its own")
+
+    def __post_init__(self) -> None:
+        for key, rule in RULES.items():
+            object.__setattr__(self, key, _checked(getattr(self, key), rule.type, key, rule.minimum, rule.maximum,
+                                                   "Rules"))
 
 
-assert {f.name for f in dataclasses.fields(Rules)} == set(RULES), "Rules and RULES must list the same keys"
+RULES: dict[str, Rule] = {f.name: f.metadata["rule"] for f in dataclasses.fields(Rules)}
+"""Every rule by name, in the rules sheet's order: read from the fields of :class:`Rules`."""
+
+
+def rules_table() -> str:
+    """The rules as a markdown table (docs/tank.md holds a copy; ``python -m tank.scenario_cli rules``)."""
+    lines = ["| rule | default | allowed | meaning |", "|---|---|---|---|"]
+    for key, rule in RULES.items():
+        default = int(rule.default) if rule.type is bool else rule.default
+        lines.append(f"| `{key}` | {default} | {rule.allowed()} | {rule.description} |")
+    return "\n".join(lines) + "\n"
 
 
 @dataclass(frozen=True)
@@ -296,13 +336,22 @@ def _read_map(sheet, path: str):
     return terrain, tuple(tuple(s) for s in spawns), tuple(bases), tuple(points)
 
 
-def _number(value: Any, kind: type, where: str, what: str, minimum: float | None) -> Any:
-    """Convert a cell value to ``kind``; raise naming ``where`` if it is not a valid number."""
-    if isinstance(value, bool) or value is None or isinstance(value, str) and not value.strip():
-        raise ScenarioError(f"{where}: {what} must be a number, got {value!r}")
+def _checked(value: Any, kind: type, what: str, minimum: float | None, maximum: float | None, where: str) -> Any:
+    """``value`` as ``kind`` (bool, int or float) within the bounds; raise :class:`ScenarioError`
+    saying ``where`` (a workbook cell, or the class in code) and ``what`` (the rule or column).
+
+    The one check of a rule or unit value, whatever made the scenario: a number (or text that
+    reads as one), finite; a whole number for ``int``; 0 or 1 (or True or False) for a switch;
+    a bool is no number.
+    """
+    is_bool = isinstance(value, (bool, np.bool_))
+    if kind is bool and is_bool:
+        return bool(value)
+    if is_bool or value is None or isinstance(value, str) and not value.strip():
+        raise ScenarioError(f"{where}: {what} must be {'0 or 1' if kind is bool else 'a number'}, got {value!r}")
     try:
         number = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ScenarioError(f"{where}: {what} must be a number, got {value!r}") from None
     if not math.isfinite(number):
         raise ScenarioError(f"{where}: {what} must be finite, got {value!r}")
@@ -310,12 +359,14 @@ def _number(value: Any, kind: type, where: str, what: str, minimum: float | None
         if number not in (0.0, 1.0):
             raise ScenarioError(f"{where}: {what} must be 0 or 1, got {value!r}")
         return bool(number)
+    if minimum is not None and number < minimum:
+        raise ScenarioError(f"{where}: {what} must be at least {minimum:g}, got {value!r}")
+    if maximum is not None and number > maximum:
+        raise ScenarioError(f"{where}: {what} must be at most {maximum:g}, got {value!r}")
     if kind is int:
         if number != int(number):
             raise ScenarioError(f"{where}: {what} must be a whole number, got {value!r}")
-        number = int(number)
-    if minimum is not None and number < minimum:
-        raise ScenarioError(f"{where}: {what} must be at least {minimum:g}, got {value!r}")
+        return int(number)
     return number
 
 
@@ -369,7 +420,7 @@ def _read_units(sheet, path: str, bases) -> dict[str, UnitType]:
         for column, (kind, minimum, _) in UNIT_COLUMNS.items():
             c = header[column]
             value = row[c - 1] if len(row) >= c else None
-            values[column] = _number(value, kind, _where(path, "units", r, c), f"{unit} {column}", minimum)
+            values[column] = _checked(value, kind, f"{unit} {column}", minimum, None, _where(path, "units", r, c))
         found[unit] = UnitType(unit, **values)
     if "tank" not in found:
         raise ScenarioError(f"{_where(path, 'units')}: no row for unit type 'tank'")
@@ -391,7 +442,7 @@ def _read_rules(sheet, path: str, n_candidates: int) -> Rules:
         c = header["value"]
         rule = RULES[key]
         value = row[c - 1] if len(row) >= c else None
-        values[key] = _number(value, rule.type, _where(path, "rules", r, c), key, rule.minimum)
+        values[key] = _checked(value, rule.type, key, rule.minimum, rule.maximum, _where(path, "rules", r, c))
         rows[key] = r
     rules = Rules(**values)
     problem = points_problem(rules.active_points, n_candidates)

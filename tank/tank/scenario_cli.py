@@ -2,6 +2,7 @@
 
     python -m tank.scenario_cli validate FILE [FILE ...]   # check workbooks, print a summary
     python -m tank.scenario_cli template FILE [--height H --width W]   # write a blank scenario
+    python -m tank.scenario_cli rules                      # the rules sheet's rules as a markdown table
 
 (also installed as the ``tank-scenario`` command). ``validate`` exits with status 1 and
 the error (sheet and cell) when a workbook is malformed.
@@ -13,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .scenario import TEAM_NAMES, Scenario, ScenarioError, load_scenario, write_template
+from .scenario import TEAM_NAMES, Scenario, ScenarioError, load_scenario, rules_table, write_template
 
 
 def summary(scenario: Scenario) -> str:
@@ -40,7 +41,12 @@ def main(argv: list[str] | None = None) -> int:
     template.add_argument("--height", type=int, default=13, help="map rows (default 13)")
     template.add_argument("--width", type=int, default=13, help="map columns (default 13)")
     template.add_argument("--force", action="store_true", help="overwrite an existing file")
+    commands.add_parser("rules", help="print every rule (default, allowed values, meaning) as a markdown table")
     args = parser.parse_args(argv)
+
+    if args.command == "rules":
+        print(rules_table(), end="")
+        return 0
 
     if args.command == "validate":
         failed = False

@@ -3,6 +3,7 @@ with errors that name the sheet and cell, and the CLI works."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import tank
-from tank.scenario import BRICK, STONE, ScenarioError, load_scenario, template_map, write_scenario, write_template
+from tank.scenario import (
+    BRICK, RULES, STONE, Rules, ScenarioError, load_scenario, rules_table, template_map, write_scenario, write_template,
+)
 from tank.scenario_cli import main as cli
 
 SCENARIO_DIR = Path(tank.__file__).parent / "scenarios"
@@ -220,3 +223,35 @@ def test_map_round_trip(tmp_path_factory, height, width, data):
     assert scenario.spawns[0] == ((0, 0),)
     assert scenario.spawns[1] == tuple((r, c) for r in range(height) for c in range(width) if code[r][c] == "B")
     assert scenario.point_candidates == tuple((r, c) for r in range(height) for c in range(width) if code[r][c] == "P")
+
+
+# ---------------------------------------------------------------- each rule written once
+def test_every_rule_is_one_field_of_rules_with_its_default():
+    assert list(RULES) == [f.name for f in dataclasses.fields(Rules)]
+    defaults = Rules()
+    for key, rule in RULES.items():
+        assert getattr(defaults, key) == rule.default and type(getattr(defaults, key)) is rule.type, key
+        assert rule.description, key
+        assert rule.type is bool or (rule.minimum is not None and rule.maximum is not None), f"{key} has no bounds"
+
+
+def test_the_template_lists_every_rule_with_its_default_and_description(tmp_path):
+    write_template(tmp_path / "t.xlsx")
+    rows = list(openpyxl.load_workbook(tmp_path / "t.xlsx")["rules"].iter_rows(min_row=2, values_only=True))
+    assert [row[0] for row in rows] == list(RULES)
+    for key, value, description in rows:
+        rule = RULES[key]
+        assert value == (int(rule.default) if rule.type is bool else rule.default) and description == rule.description
+    assert load_scenario(tmp_path / "t.xlsx").rules == Rules()
+
+
+def test_the_docs_rules_table_is_the_generated_one():
+    docs = Path(__file__).resolve().parents[2] / "docs" / "tank.md"
+    if not docs.is_file():
+        pytest.skip("docs/tank.md is not beside this tank package (installed alone)")
+    assert rules_table() in docs.read_text(), "docs/tank.md's rules table is stale: paste `python -m tank.scenario_cli rules`"
+
+
+def test_the_cli_prints_the_rules_table(capsys):
+    assert cli(["rules"]) == 0
+    assert capsys.readouterr().out == rules_table()
