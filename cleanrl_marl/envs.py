@@ -52,8 +52,9 @@ class EnvSpec:
     """default episode length (passed as ``max_cycles``); None keeps the env's own"""
     batched: str | None = None
     """the task's name in ``cleanrl_marl.batched_mpe``, when a batched numpy backend exists"""
-    action_mask: str | None = None
-    """``module:function(action, mask) -> executed action`` applying ``infos[agent]["action_mask"]``"""
+    action_mask: bool = False
+    """whether ``parallel_env(apply_action_mask=True)`` applies an action mask (the env reports what it
+    carried out in ``infos[agent]["executed_action"]``)"""
     scenario_files: bool = False
     """whether ``parallel_env(scenario=path)`` takes a scenario workbook (``--scenario``)"""
     train_defaults: Mapping[str, Any] = field(default_factory=dict)
@@ -80,11 +81,11 @@ REGISTRY: dict[str, EnvSpec] = {
         batched="simple_speaker_listener",
     ),
     "tank_scoring": EnvSpec(
-        "tank.scoring_v0", action_mask="tank.game:apply_move_mask", scenario_files=True,
+        "tank.scoring_v0", action_mask=True, scenario_files=True,
         train_defaults=TANK_TRAIN_DEFAULTS,
     ),
     "tank_battle": EnvSpec(
-        "tank.battle_v0", action_mask="tank.game:apply_move_mask", scenario_files=True,
+        "tank.battle_v0", action_mask=True, scenario_files=True,
         train_defaults=TANK_TRAIN_DEFAULTS,
     ),
 }
@@ -319,13 +320,12 @@ class PettingZooBackend:
 
     Agents absent from ``env.agents`` (dead) get zero observations, zero reward and
     ``termination=True`` until the episode ends. (SuperSuit's ``black_death_v3`` does not fit:
-    it reports no agent's termination until the whole env is done, see docs/envs.md.) With
-    ``action_mask`` (a function of an action and ``infos[agent]["action_mask"]``), actions are
-    masked here, so the executed ones are known and returned.
+    it reports no agent's termination until the whole env is done, see docs/envs.md.) An env that
+    changes an action before carrying it out (the tank action mask) reports the action it carried
+    out in ``infos[agent]["executed_action"]``; those are returned as the executed actions.
     """
 
-    def __init__(self, env_id: str, env_fns: list[Callable[[], Any]],
-                 action_mask: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> None:
+    def __init__(self, env_id: str, env_fns: list[Callable[[], Any]]) -> None:
         self._envs = [env_fn() for env_fn in env_fns]
         first = self._envs[0]
         self.agents = list(first.possible_agents)
@@ -340,21 +340,14 @@ class PettingZooBackend:
         self.action_lows = [space.low for space in spaces]
         self.action_highs = [space.high for space in spaces]
         self.observation_layouts = [getattr(first, "observation_layout", None)] * len(self.agents)
-        self._action_mask = action_mask
-        self._masks: list[dict[str, np.ndarray]] = [{} for _ in self._envs]
 
     def reset(self, seed: int | None) -> list[np.ndarray]:
         per_env = [self._reset_copy(k, None if seed is None else seed + k) for k in range(len(self._envs))]
         return self._stack(per_env)
 
     def _reset_copy(self, k: int, seed: int | None) -> dict[str, np.ndarray]:
-        obs, infos = self._envs[k].reset(seed=seed)
-        self._remember_masks(k, infos)
+        obs, _ = self._envs[k].reset(seed=seed)
         return self._complete(obs)
-
-    def _remember_masks(self, k: int, infos: Mapping[str, Any]) -> None:
-        if self._action_mask is not None:
-            self._masks[k] = {agent: info["action_mask"] for agent, info in infos.items() if "action_mask" in info}
 
     def _stack(self, per_env: list[dict[str, np.ndarray]]) -> list[np.ndarray]:
         return [
@@ -367,19 +360,17 @@ class PettingZooBackend:
         rewards = np.zeros((n, m), dtype=np.float32)
         terminations = np.zeros((n, m), dtype=bool)
         truncations = np.zeros((n, m), dtype=bool)
-        executed = [a.copy() for a in actions] if self._action_mask is not None else actions
+        executed = actions  # copied when an env reports an action it changed
         real_next_dicts, first_obs_of_reset, outcomes = [], {}, {}
         for k, env in enumerate(self._envs):
             live = env.agents
-            step_actions = {}
-            for j, agent in enumerate(self.agents):
-                if agent in live:
-                    if self._action_mask is not None and agent in self._masks[k]:
-                        executed[j][k] = self._action_mask(actions[j][k], self._masks[k][agent])
-                    step_actions[agent] = executed[j][k]
+            step_actions = {agent: actions[j][k] for j, agent in enumerate(self.agents) if agent in live}
             obs, rew, term, trunc, infos = env.step(step_actions)
-            self._remember_masks(k, infos)
             for j, agent in enumerate(self.agents):
+                if "executed_action" in infos.get(agent, ()):
+                    if executed is actions:
+                        executed = [a.copy() for a in actions]
+                    executed[j][k] = infos[agent]["executed_action"]
                 rewards[k, j] = rew.get(agent, 0.0)
                 terminations[k, j] = term.get(agent, agent not in live)
                 truncations[k, j] = trunc.get(agent, False)
@@ -471,6 +462,7 @@ def make_env(
         kwargs = {**spec.kwargs, **env_kwargs}
         if max_cycles is not None:
             kwargs["max_cycles"] = max_cycles
-        mask = _import(spec.action_mask, env_id) if spec.action_mask and action_mask else None
-        backend = PettingZooBackend(env_id, [lambda: module.parallel_env(**kwargs)] * num_envs, mask)
+        if spec.action_mask and action_mask:
+            kwargs["apply_action_mask"] = True
+        backend = PettingZooBackend(env_id, [lambda: module.parallel_env(**kwargs)] * num_envs)
     return VecEnv(backend, num_envs, reward_mode or spec.reward_mode)

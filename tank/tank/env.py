@@ -18,7 +18,7 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from .bots import DIFFICULTIES, ScriptedBot
-from .game import Game, apply_move_mask, masked_move
+from .game import Game, checked_seed, masked_move
 from .observation import ObservationBuilder
 from .scenario import TEAM_NAMES, Scenario, load_scenario
 
@@ -41,7 +41,8 @@ class MoveMaskedBox(spaces.Box):
                 f"sample(mask=...): mask must be 4 values of 0 or 1 (up, right, down, left; 1 = free), "
                 f"got {mask.tolist()!r} of shape {mask.shape}"
             )
-        return apply_move_mask(action, mask)
+        action[0], action[1] = masked_move(action[0], action[1], mask)
+        return action
 
 
 class TankEnv(ParallelEnv):
@@ -154,6 +155,7 @@ class TankEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ episode
     def reset(self, seed: int | None = None, options: dict | None = None):
+        seed = checked_seed(seed, "reset(seed=...)")
         if seed is not None or not hasattr(self, "_np_random"):
             self._np_random, _ = seeding.np_random(seed)
         game = self.game
@@ -173,7 +175,8 @@ class TankEnv(ParallelEnv):
             raise RuntimeError("step() called with no live agents: call reset() (first, or after the episode's end)")
         game, agents = self.game, self.agents
         rows, first_tanks = self._rows_of(agents)
-        tank_rewards = game.step(self._tank_commands(actions, agents, rows))
+        commands = self._tank_commands(actions, agents, rows)
+        tank_rewards = game.step(commands)
 
         over, truncated = game.over, game.truncated
         observations = dict(zip(agents, self._observations.observe(game, rows)))
@@ -189,6 +192,9 @@ class TankEnv(ParallelEnv):
             terminations = dict.fromkeys(agents, over)
             truncations = dict.fromkeys(agents, truncated and not over)
         infos = {agent: {"action_mask": mask} for agent, mask in zip(agents, game.move_masks(rows))}
+        if self.apply_action_mask:  # what the game carried out, for learners that store it
+            for agent, i in zip(agents, rows):
+                infos[agent]["executed_action"] = np.array(commands[i], dtype=np.float32)
         if over or truncated or game.tank_destroyed:
             self.agents = [agent for agent in agents if not (terminations[agent] or truncations[agent])]
             if not self.agents:
@@ -235,10 +241,11 @@ class TankEnv(ParallelEnv):
             agent_set = self._agent_sets[key] = frozenset(agents)
         return agent_set
 
-    def _tank_commands(self, actions: dict[str, Any], agents: list[str], rows: list[int]) -> list:
-        """Every tank's [move_x, move_y, shoot] as python floats, in tank order: the agents'
-        checked actions (masked with ``apply_action_mask``) and the bot's decisions."""
-        agent_actions = self._stack_actions(actions, agents).tolist()
+    def _tank_commands(self, actions: dict[str, Any], agents: list[str], rows: list[int]) -> list[list[float]]:
+        """Every tank's ``[move_x, move_y, shoot]`` as python floats, in tank order (the one form
+        an action has from here to the rules): the agents' checked actions, masked with
+        ``apply_action_mask``, and the bot's decisions."""
+        agent_actions = self._agent_actions(actions, agents)
         game = self.game
         if len(rows) == game.n_tanks:
             commands = agent_actions  # every tank is a live agent, in tank order
@@ -254,41 +261,53 @@ class TankEnv(ParallelEnv):
             commands[i] = self._bot.command(game, i)
         return commands
 
-    def _stack_actions(self, actions: dict[str, Any], agents: list[str]) -> np.ndarray:
-        """The agents' actions as one float32 (len(agents), 3) array; raise naming the agent on bad input."""
+    def _agent_actions(self, actions: dict[str, Any], agents: list[str]) -> list[list[float]]:
+        """The agents' actions as lists of three python floats (float32 values), in ``agents``
+        order; raise naming the agent on bad input (:meth:`check_action`)."""
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
         if actions.keys() != self._agent_set(agents):
             self._check_agent_names(actions)
-        try:
-            stacked = np.array([actions[agent] for agent in agents])
-        except (ValueError, TypeError):
-            stacked = None  # ragged: find the culprit below
-        if (
-            stacked is None
-            or (stacked.dtype is not _FLOAT32 and stacked.dtype.kind not in _REAL_KINDS)  # float32: the usual case
-            or stacked.shape != (len(agents), *ACTION_SHAPE)
-            or not _within_unit_box(stacked)
-        ):
-            for agent in agents:
-                self.check_action(agent, actions[agent])
-        return stacked if stacked.dtype is _FLOAT32 else stacked.astype(np.float32)
+        values = [actions[agent] for agent in agents]
+        for value in values:  # the usual case, float32 arrays of shape (3,), skips the full check
+            if value.__class__ is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != ACTION_SHAPE:
+                return [self.check_action(agent, value).tolist() for agent, value in zip(agents, values)]
+        commands = [value.tolist() for value in values]
+        flat = [x for command in commands for x in command]  # python builtins beat numpy on a few values
+        # a NaN or infinity makes the sum non-finite (float32 values cannot overflow a float64 sum)
+        if not (math.isfinite(sum(flat)) and min(flat) >= -1.0 and max(flat) <= 1.0):
+            for agent, value in zip(agents, values):
+                self.check_action(agent, value)
+        return commands
 
     @staticmethod
-    def check_action(agent: str, action: Any) -> None:
-        """Raise ``ValueError`` naming ``agent`` unless ``action`` is a real (3,) array in [-1, 1]."""
+    def check_action(agent: str, action: Any) -> np.ndarray:
+        """``action`` as a float32 (3,) array; raise ``ValueError`` naming ``agent`` unless it is
+        three real numbers in [-1, 1].
+
+        Anything numpy reads as such an array is an action (python lists, numpy arrays of any
+        real dtype, a CPU torch tensor without grad); booleans are not numbers here (a bool array
+        or a bool among the values is refused), nor are strings or complex numbers.
+        """
         try:
-            action = np.asarray(action)
-        except (ValueError, TypeError):
-            raise ValueError(f"action of agent {agent!r} is not a numeric array: {action!r}") from None
-        if action.dtype.kind not in _REAL_KINDS:
-            raise ValueError(f"action of agent {agent!r} must be real numbers, got {action!r} (dtype {action.dtype})")
-        if action.shape != ACTION_SHAPE:
-            raise ValueError(f"action of agent {agent!r} must have shape {ACTION_SHAPE}, got {action.shape}")
-        if not np.isfinite(action).all():
-            raise ValueError(f"action of agent {agent!r} is not finite: {action}")
-        if np.abs(action).max() > 1.0:
-            raise ValueError(f"action of agent {agent!r} is outside the action space [-1, 1]: {action}")
+            array = np.asarray(action)
+        except Exception as error:  # e.g. a torch tensor that requires grad or lives on a GPU
+            raise ValueError(
+                f"action of agent {agent!r} cannot be read as a numeric array ({type(error).__name__}: {error})"
+            ) from None
+        if array.dtype.kind == "b" or (
+            isinstance(action, (list, tuple)) and any(isinstance(x, (bool, np.bool_)) for x in action)
+        ):
+            raise ValueError(f"action of agent {agent!r} holds booleans, not numbers: {action!r}")
+        if array.dtype.kind not in _REAL_KINDS:
+            raise ValueError(f"action of agent {agent!r} must be real numbers, got {action!r} (dtype {array.dtype})")
+        if array.shape != ACTION_SHAPE:
+            raise ValueError(f"action of agent {agent!r} must have shape {ACTION_SHAPE}, got {array.shape}")
+        if not np.isfinite(array).all():
+            raise ValueError(f"action of agent {agent!r} is not finite: {array}")
+        if np.abs(array).max() > 1.0:
+            raise ValueError(f"action of agent {agent!r} is outside the action space [-1, 1]: {array}")
+        return array.astype(np.float32)
 
     def _check_agent_names(self, actions: dict[str, Any]) -> None:
         """Raise for a name that is no agent of this env or a live agent without an action; warn
@@ -338,13 +357,6 @@ class TankEnv(ParallelEnv):
 
 _REAL_KINDS = "fiu"  # numpy dtype kinds of real numbers: float, signed and unsigned integer
 _FLOAT32 = np.dtype(np.float32)  # the actions' dtype; an identity test is the cheapest dtype check
-
-
-def _within_unit_box(values: np.ndarray) -> bool:
-    """True when every value is finite and in [-1, 1]."""
-    flat = values.ravel().tolist()  # python builtins beat numpy reductions on a few values
-    # a NaN or infinity makes the sum non-finite (float32 values cannot overflow a float64 sum)
-    return math.isfinite(sum(flat)) and min(flat) >= -1.0 and max(flat) <= 1.0
 
 
 def shipped_scenario(file_name: str) -> Path:

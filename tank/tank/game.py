@@ -247,10 +247,6 @@ class Game:
         b, r, c = self.blocked, row + 1, col + 1  # blocked is padded by one tile
         return 1 - b[r - 1][c], 1 - b[r][c + 1], 1 - b[r + 1][c], 1 - b[r][c - 1]
 
-    def mask_move(self, index: int, action: np.ndarray) -> np.ndarray:
-        """The action with its move component into a blocked direction set to 0 (the paper's wall mask)."""
-        return apply_move_mask(action, self.move_mask(index))
-
     def _nearest_point_distance(self, tank: Tank) -> int:
         return self._point_distances()[tank.row][tank.col]
 
@@ -283,8 +279,9 @@ class Game:
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray | list) -> list[float]:
-        """Advance one step. ``actions``: float (n_tanks, 3) array or nested python lists,
-        rows of dead tanks are ignored.
+        """Advance one step. ``actions``: every tank's ``[move_x, move_y, shoot]`` as python
+        floats (what :class:`tank.env.TankEnv` sends), or a float (n_tanks, 3) array; rows of
+        dead tanks are ignored.
 
         Returns the reward of every tank (a list indexed like ``tanks``), following the rules sheet.
         """
@@ -561,8 +558,10 @@ def _mark(views: np.ndarray, layer: int, team: int, row: int, col: int, value: f
 
 
 def masked_move(move_x: float, move_y: float, free) -> tuple[float, float]:
-    """``(move_x, move_y)`` with the component pointing into a blocked direction set to 0;
-    ``free`` (up, right, down, left) is truthy where moving is allowed."""
+    """The paper's action mask, the one place it is written: ``(move_x, move_y)`` with the
+    component pointing into a blocked direction set to 0; ``free`` (up, right, down, left, as
+    :meth:`Game.move_mask` and ``infos[agent]["action_mask"]``) is truthy where moving is allowed.
+    ``TankEnv(apply_action_mask=True)`` and ``MoveMaskedBox.sample(mask)`` apply it."""
     if (move_x > 0 and not free[RIGHT]) or (move_x < 0 and not free[LEFT]):
         move_x = 0.0
     if (move_y > 0 and not free[UP]) or (move_y < 0 and not free[DOWN]):
@@ -570,9 +569,16 @@ def masked_move(move_x: float, move_y: float, free) -> tuple[float, float]:
     return move_x, move_y
 
 
-def apply_move_mask(action: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Copy of ``action`` [move_x, move_y, shoot] with the component pointing into a blocked
-    direction zeroed; ``mask`` (up, right, down, left) is 1 where moving is allowed."""
-    action = np.array(action, dtype=np.float32)
-    action[0], action[1] = masked_move(action[0], action[1], mask)
-    return action
+def checked_seed(seed, where: str) -> int | None:
+    """``seed`` as a python int (or None); raise naming ``where`` (e.g. ``"reset(seed=...)"``).
+
+    The one seed policy of the package: None, or a whole number >= 0 given as a python or
+    numpy integer. A bool is no seed (``True`` would quietly be seed 1), nor is a float or text.
+    """
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"{where}: a seed is None or a whole number >= 0, got {seed!r} ({type(seed).__name__})")
+    if seed < 0:
+        raise ValueError(f"{where}: a seed is None or a whole number >= 0, got {seed!r}")
+    return int(seed)

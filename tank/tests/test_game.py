@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tank.game import DEAD_ZONE, action_direction, apply_move_mask
+from tank.game import DEAD_ZONE, action_direction, masked_move
 from tank.game import DOWN as D
 from tank.game import LEFT as L
 from tank.game import RIGHT as R
@@ -254,8 +254,9 @@ def test_move_mask_and_masked_action(make_game):
     game = make_game("SR...\n.W...\n.....\n.....\n....B")
     mask = game.move_mask(0)
     assert mask.tolist() == [0, 1, 0, 0]  # up: edge, right: free, down: brick, left: stone
-    assert apply_move_mask(np.array([-0.9, -0.5, 1.0]), mask).tolist() == [0.0, 0.0, 1.0]
-    assert apply_move_mask(np.array([0.9, -0.5, 1.0]), mask).tolist() == [pytest.approx(0.9), 0.0, 1.0]
+    assert masked_move(-0.9, -0.5, mask) == (0.0, 0.0)
+    assert masked_move(0.9, -0.5, mask) == (0.9, 0.0)
+    assert masked_move(0.9, 0.5, [1, 1, 1, 1]) == (0.9, 0.5)
 
 
 def test_observation_image_is_centred_and_off_map_is_stone(make_game):
