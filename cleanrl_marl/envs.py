@@ -69,6 +69,10 @@ TANK_TRAIN_DEFAULTS = {
     "batch_size": 512, "hidden_dim": 128, "buffer_size": 120_000, "learning_starts": 5_000,
     "train_frequency": 40, "exploration_noise": 0.3, "eval_interval": 5_000, "eval_episodes": 20,
     "actor_regularization": 1e-3, "torch_threads": 2,
+    # the critics learn what a move into a wall does only if they see that move: with the paper's
+    # mask (--action-mask) they see the masked action, the actor's push into the wall is unknown
+    # to them, and the deterministic team stands at walls (docs/matd3.md#tank)
+    "action_mask": False,
 }
 
 REGISTRY: dict[str, EnvSpec] = {

@@ -31,12 +31,20 @@ def test_shipped_scenarios_load():
 
 
 def test_paper_scoring_scenario_matches_the_paper():
-    scenario = load_scenario(SCENARIO_DIR / "scoring.xlsx")
+    scenario = load_scenario(SCENARIO_DIR / "scoring_paper.xlsx")
     assert len(scenario.spawns[0]) == 3 and not scenario.spawns[1]
     assert len(scenario.point_candidates) == 10
     assert scenario.rules.active_points == 3
     assert scenario.rules.max_steps == 500
     assert scenario.rules.reward_point == 2.0
+    assert not scenario.rules.path_distance and not scenario.rules.observe_status
+
+
+def test_shipped_scoring_scenario_is_the_paper_s_with_the_navigation_rules():
+    paper, scoring = (load_scenario(SCENARIO_DIR / f"{name}.xlsx") for name in ("scoring_paper", "scoring"))
+    np.testing.assert_array_equal(scoring.terrain, paper.terrain)
+    assert scoring.spawns == paper.spawns and scoring.point_candidates == paper.point_candidates
+    assert scoring.rules == dataclasses.replace(paper.rules, path_distance=True, observe_status=True)
 
 
 def test_paper_battle_scenario_has_two_teams_with_bases():

@@ -121,13 +121,20 @@ def mirrored(top: str) -> str:
     return "\n".join(rows + [row.translate(swap) for row in reversed(rows[:-1])])
 
 
+# the paper's scoring task: 3 tanks, 500 steps, 10 candidates, 3 active, +2 per point
+PAPER_SCORING_RULES = {"max_steps": 500, "active_points": 3, "reward_point": 2.0, "reward_point_distance": 0.1}
+# what lets a deterministic policy navigate (docs/tank.md, "Navigation rules"): shaping on the path
+# around stone walls, and the blocked directions and time left in the observation
+NAVIGATION_RULES = {"path_distance": 1, "observe_status": 1}
+
 SCENARIOS = {
-    # the paper's scoring task: 3 tanks, 500 steps, 10 candidates, 3 active, +2 per point
-    "scoring": (SCORING, {"max_steps": 500, "active_points": 3, "reward_point": 2.0, "reward_point_distance": 0.1}),
+    "scoring": (SCORING, {**PAPER_SCORING_RULES, **NAVIGATION_RULES}),
+    # the paper's reading of the scoring task: Manhattan shaping, no status slot (the Fig. 12 runs before them)
+    "scoring_paper": (SCORING, PAPER_SCORING_RULES),
     # the paper's battle task: 3 v 3 with a base each
     "battle": (mirrored(BATTLE_TOP), {"max_steps": 500}),
     "duel": (DUEL, {"max_steps": 300}),
-    "maze_scoring": (MAZE, {"max_steps": 500, "active_points": 3}),
+    "maze_scoring": (MAZE, {"max_steps": 500, "active_points": 3, **NAVIGATION_RULES}),
     # no bases: a team wins only by destroying every enemy tank
     "skirmish": (SKIRMISH, {"max_steps": 400, "win_destroy_base": 0}),
 }
