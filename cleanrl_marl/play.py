@@ -4,6 +4,7 @@
     python -m cleanrl_marl.play aivai RED.cleanrl_model BLUE.cleanrl_model --headless --record battle.npz
     python -m cleanrl_marl.play aivai RED.cleanrl_model --difficulty hard --headless --record vs_bot.npz
     python -m cleanrl_marl.play aivai runs/tank_scoring__matd3__1__1700000000/matd3.cleanrl_model   # watch
+    python -m cleanrl_marl.play aivai --pretrained scoring          # watch the team that ships with the project
 
 ``pvai``: you (WASD + SPACE, ``--human-team``, blue by default) against the checkpoint's team in a
 window. ``aivai``: the first checkpoint drives red, the second (if given) blue, else the scripted
@@ -29,6 +30,17 @@ from cleanrl_marl.evaluation import Checkpoint, load_checkpoint
 
 TASKS = {"tank_scoring": "scoring", "tank_battle": "battle"}
 TEAMS = ("red", "blue")
+PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+# the trained teams that ship with the project (how each was trained and how strong it is: README.md)
+PRETRAINED = {"scoring": "tank_scoring_matd3.cleanrl_model"}
+
+
+def pretrained_path(name: str) -> Path:
+    """The shipped checkpoint called ``name`` (a key of :data:`PRETRAINED`)."""
+    if name not in PRETRAINED:
+        raise ValueError(f"--pretrained {name!r}: the project ships {sorted(PRETRAINED)}; no trained battle team "
+                         "ships yet (train one: python cleanrl_marl/m2atd3.py --env tank_battle --save-model)")
+    return PRETRAINED_DIR / PRETRAINED[name]
 
 
 def checkpoint_policy_factory(checkpoint: Checkpoint, name: str = "checkpoint") -> Callable[[str, Any, Any], Any]:
@@ -82,9 +94,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      epilog="Other options are passed to python -m tank.play (see its --help).")
     parser.add_argument("mode", choices=("pvai", "aivai"), help="pvai: you against a checkpoint; aivai: checkpoints "
                         "(or a checkpoint and the bot) against each other")
-    parser.add_argument("checkpoints", nargs="+", help="pvai: one checkpoint; aivai: red's, and optionally blue's")
+    parser.add_argument("checkpoints", nargs="*", help="pvai: one checkpoint; aivai: red's, and optionally blue's")
+    parser.add_argument("--pretrained", metavar="NAME", help=f"a team that ships with the project instead of a "
+                        f"checkpoint file, first in the list: {', '.join(sorted(PRETRAINED))}")
     parser.add_argument("--human-team", choices=TEAMS, default="blue", help="pvai: your team (default blue)")
     args, tank_options = parser.parse_known_args(argv)
+    if args.pretrained:
+        try:
+            args.checkpoints.insert(0, str(pretrained_path(args.pretrained)))
+        except ValueError as error:
+            parser.error(str(error))
+    if not args.checkpoints:
+        parser.error(f"{args.mode} needs a checkpoint file or --pretrained NAME ({', '.join(sorted(PRETRAINED))})")
     if len(args.checkpoints) > (1 if args.mode == "pvai" else 2):
         parser.error(f"{args.mode} takes {'one checkpoint' if args.mode == 'pvai' else 'one or two checkpoints'}, "
                      f"got {len(args.checkpoints)}")

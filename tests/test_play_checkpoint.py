@@ -12,7 +12,8 @@ from tests.test_scripts import TANK_RUN, run_script
 @pytest.fixture(scope="module")
 def battle_checkpoint(tmp_path_factory):
     folder = tmp_path_factory.mktemp("battle")
-    run_dir, _ = run_script("matd3", "tank_battle", folder, "--save-model", *TANK_RUN)
+    # with the paper's action mask (not the tank default): play must apply it as trained
+    run_dir, _ = run_script("matd3", "tank_battle", folder, "--save-model", "--action-mask", *TANK_RUN)
     return run_dir / "matd3.cleanrl_model"
 
 
