@@ -1,10 +1,10 @@
 """Random and greedy-scorer teams on tank_scoring, under the scripts' evaluation protocol.
 
-    python benchmark/tank_baselines.py [--seeds 1 2 3] [--scenario my_map.xlsx] [--no-action-mask]
+    python benchmark/tank_baselines.py [--seeds 1 2 3] [--scenario my_map.xlsx] [--action-mask]
 
-The same envs as a training run's evaluations (``make_env("tank_scoring", 20)``: the paper's action
-mask applied, 20 episodes of 500 steps, one per env copy, reset with ``seed + 10000``) and the same
-statistic (``evaluation.rollout``: the mean team return, the sum over the three tanks). Prints the
+The same envs as a training run's evaluations (``make_env("tank_scoring", 20)``: as the tank
+training default, without the paper's action mask unless ``--action-mask``; 20 episodes of 500
+steps, one per env copy, reset with ``seed + 10000``) and the same statistic (``evaluation.rollout``: the mean team return, the sum over the three tanks). Prints the
 mean over the seeds' evaluations with a 95 % t interval over all 20 x len(seeds) episodes, for a
 uniformly random team and for benchmark/tank_greedy.py's greedy scorer.
 """
@@ -46,9 +46,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="training seeds whose eval envs to use")
     parser.add_argument("--scenario", help="a scoring workbook instead of the shipped map")
-    parser.add_argument("--no-action-mask", action="store_true", help="as a run with --no-action-mask")
+    parser.add_argument("--action-mask", action="store_true", help="apply the paper's mask, as a run with --action-mask")
     args = parser.parse_args()
-    envs = make_env("tank_scoring", 20, scenario=args.scenario, action_mask=not args.no_action_mask)
+    envs = make_env("tank_scoring", 20, scenario=args.scenario, action_mask=args.action_mask)
     results = {"random": [], "greedy scorer": []}
     for seed in args.seeds:
         rng = np.random.default_rng(seed)
