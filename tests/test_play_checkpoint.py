@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from cleanrl_marl import play
-from cleanrl_marl.evaluation import load_checkpoint
+from cleanrl_marl.evaluation import evaluate_checkpoint, load_checkpoint
 from tests.test_scripts import TANK_RUN, run_script
 
 
@@ -45,3 +45,16 @@ def test_two_checkpoints_play_each_other_and_bad_input_is_refused(battle_checkpo
         play.main(["pvai", str(battle_checkpoint), str(battle_checkpoint)])
     with pytest.raises(SystemExit):
         play.main(["aivai", str(tmp_path / "missing.cleanrl_model")])
+
+
+def test_the_shipped_scoring_team_plays_in_the_window_and_collects_points(capsys):
+    assert play.main(["aivai", "--pretrained", "scoring", "--headless", "--seed", "1", "--max-steps", "20"]) == 0
+    # its deterministic policy far above random play (about 8) on the evaluation start states
+    episodes = evaluate_checkpoint(play.pretrained_path("scoring"), eval_episodes=4, seed=10_000)
+    assert episodes.team_return.mean() > 100, episodes.team_return
+    with pytest.raises(SystemExit):
+        play.main(["aivai", "--pretrained", "battle"])  # no battle team ships yet
+    assert "no trained battle team ships yet" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        play.main(["pvai"])
+    assert "needs a checkpoint file or --pretrained" in capsys.readouterr().err
