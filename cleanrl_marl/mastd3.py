@@ -15,6 +15,7 @@ import torch.nn.functional as F
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
+from cleanrl_marl.buffers import ReplayBuffer
 from cleanrl_marl.envs import make_env, train_defaults
 from cleanrl_marl.evaluation import policy_from_actors, rollout, save_checkpoint, save_video
 
@@ -240,93 +241,6 @@ class Critics(nn.Module):
                 torch.mm(x, fc3_weight, out=q)
             q_values[i].add_(fc2_bias @ fc3_weight + self.fc3.bias[i])  # the + b through the third layer
         return q_values.view(n_agents, k, batch_size).transpose(1, 2)
-
-
-class ReplayBuffer:
-    """Transitions of all agents as joint rows; each observation is stored once, binary image planes as bits.
-
-    Row r holds copy k's joint observation of one step, r = (step * num_envs + k) % capacity. Its next
-    observation is row r + num_envs, except for the newest step (kept in `latest_next_obs`) and for
-    transitions that ended an episode (their real last observation is kept in `final_obs`). The
-    observation part of agent j sized `binary_sizes[j]` at its end holds only 0 and 1 (tank images).
-    """
-
-    def __init__(self, capacity: int, observation_sizes, binary_sizes, joint_action_size: int, n_agents: int,
-                 num_envs: int, device):
-        capacity = -(-capacity // num_envs) * num_envs  # whole steps: the next observation is num_envs rows on
-        self.capacity, self.num_envs, self.device, self.size, self.pos = capacity, num_envs, device, 0, 0
-        self.dense_slices, self.binary_slices, self.bit_slices = [], [], []
-        start, dense, bits = 0, 0, 0
-        for obs_size, binary_size in zip(observation_sizes, binary_sizes):
-            dense_size, packed_size = obs_size - binary_size, -(-binary_size // 8)
-            self.dense_slices.append((slice(start, start + dense_size), slice(dense, dense + dense_size)))
-            self.binary_slices.append(slice(start + dense_size, start + obs_size))
-            self.bit_slices.append(slice(bits, bits + packed_size))
-            start, dense, bits = start + obs_size, dense + dense_size, bits + packed_size
-        self.joint_obs_size = start
-        needed = capacity * (4 * (dense + joint_action_size + 2 * n_agents) + bits)
-        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        if needed > 0.8 * available:  # fail now with advice, not later with the OOM killer
-            raise MemoryError(f"a replay buffer of {capacity:,} transitions needs {needed / 2**30:.1f} GiB "
-                              f"of {available / 2**30:.1f} GiB RAM: lower --buffer-size")
-        self.dense = np.zeros((capacity, dense), dtype=np.float32)
-        self.bits = np.zeros((capacity, bits), dtype=np.uint8)
-        self.actions = np.zeros((capacity, joint_action_size), dtype=np.float32)
-        self.rewards = np.zeros((capacity, n_agents), dtype=np.float32)
-        self.terminations = np.zeros((capacity, n_agents), dtype=np.float32)
-        self.latest_next_obs = np.zeros((num_envs, self.joint_obs_size), dtype=np.float32)
-        self.final_obs = {}  # row -> packed real last observation of an episode that ended there
-        self.has_final_obs = np.zeros(capacity, dtype=bool)
-        self.has_bits = bits > 0  # MPE: no binary parts, the dense rows are the observations
-
-    def pack(self, obs):
-        """Joint observations (N, joint_obs) -> (dense floats, packed bits); refuses non-binary image values."""
-        if not self.has_bits:
-            return obs, self.bits[: len(obs)]
-        dense = np.concatenate([obs[:, source] for source, _ in self.dense_slices], 1)
-        binary = [obs[:, s] for s in self.binary_slices]
-        if not all(((b == 0.0) | (b == 1.0)).all() for b in binary):
-            raise ValueError("observation values stored as bits must be 0 or 1")
-        return dense, np.concatenate([np.packbits(b.astype(np.uint8), axis=1) for b in binary], 1)
-
-    def unpack(self, dense, bits):
-        if not self.has_bits:
-            return dense
-        obs = np.empty((len(dense), self.joint_obs_size), dtype=np.float32)
-        for (target, source), binary, packed in zip(self.dense_slices, self.binary_slices, self.bit_slices):
-            obs[:, target] = dense[:, source]
-            obs[:, binary] = np.unpackbits(bits[:, packed], axis=1, count=binary.stop - binary.start)
-        return obs
-
-    def add(self, obs, real_next_obs, actions, rewards, terminations, episode_ended):
-        rows = self.pos + np.arange(self.num_envs)
-        for row in rows[self.has_final_obs[rows]].tolist():
-            del self.final_obs[row]
-        self.has_final_obs[rows] = episode_ended
-        self.dense[rows], self.bits[rows] = self.pack(obs)
-        self.actions[rows], self.rewards[rows], self.terminations[rows] = actions, rewards, terminations
-        for k in np.flatnonzero(episode_ended):  # the next row holds the next episode's first observation
-            self.final_obs[int(rows[k])] = self.pack(real_next_obs[k : k + 1])
-        self.latest_next_obs[:] = real_next_obs
-        self.pos = (self.pos + self.num_envs) % self.capacity
-        self.size = min(self.size + self.num_envs, self.capacity)
-
-    def sample(self, batch_size: int, rng: np.random.Generator):
-        rows = rng.integers(0, self.size, size=batch_size)
-        obs = self.unpack(self.dense[rows], self.bits[rows])
-        next_rows = (rows + self.num_envs) % self.capacity
-        next_obs = self.unpack(self.dense[next_rows], self.bits[next_rows])
-        newest_start = (self.pos - self.num_envs) % self.capacity
-        newest = (rows >= newest_start) & (rows < newest_start + self.num_envs)
-        next_obs[newest] = self.latest_next_obs[rows[newest] % self.num_envs]
-        ended = np.flatnonzero(self.has_final_obs[rows])
-        if len(ended):
-            finals = [self.final_obs[row] for row in rows[ended].tolist()]
-            next_obs[ended] = self.unpack(np.concatenate([d for d, _ in finals]), np.concatenate([b for _, b in finals]))
-        as_tensor = lambda array: torch.as_tensor(array, device=self.device)
-        # rewards and terminations agent-first, (n_agents, B), like the critics' outputs
-        return (as_tensor(obs), as_tensor(next_obs), as_tensor(self.actions[rows]),
-                as_tensor(self.rewards[rows]).T, as_tensor(self.terminations[rows]).T)
 
 
 def joint_actions_of(actors, obs, obs_slices):

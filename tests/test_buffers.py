@@ -1,0 +1,58 @@
+"""The replay buffer the scripts share (cleanrl_marl/buffers.py): wrap-around, agent-first samples, bit-packed images."""
+
+import numpy as np
+import pytest
+import torch
+
+from cleanrl_marl.buffers import ReplayBuffer
+
+
+def test_replay_buffer_wraps_around_and_samples_agent_first():
+    rb = ReplayBuffer(6, [1, 1], [0, 0], joint_action_size=1, n_agents=3, num_envs=2, device="cpu")
+    for start in range(0, 8, 2):
+        rows = np.arange(start, start + 2, dtype=np.float32)
+        rb.add(np.stack([rows, rows], 1), np.stack([rows, rows], 1) + 2, rows[:, None],
+               np.repeat(rows[:, None], 3, 1), np.zeros((2, 3)), episode_ended=np.zeros(2, bool))
+    assert rb.size == 6
+    assert sorted(rb.dense[:, 0].tolist()) == [2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
+    obs, next_obs, actions, rewards, terminations = rb.sample(64, np.random.default_rng(0))
+    assert rewards.shape == (3, 64) and terminations.shape == (3, 64)
+    assert set(obs[:, 0].tolist()) == {2.0, 3.0, 4.0, 5.0, 6.0, 7.0}  # the newest step included
+    torch.testing.assert_close(next_obs[:, 0], obs[:, 0] + 2)
+    torch.testing.assert_close(rewards[0], obs[:, 0])
+    torch.testing.assert_close(actions[:, 0], obs[:, 0])
+
+
+def test_replay_buffer_stores_images_as_bits_and_each_observation_once():
+    """Two agents with 3 dense values and a 10-value binary image each, 2 env copies; copy 1's episode ends."""
+    rng = np.random.default_rng(0)
+    rb = ReplayBuffer(8, [13, 13], [10, 10], joint_action_size=2, n_agents=2, num_envs=2, device="cpu")
+    assert rb.dense.shape == (8, 6) and rb.bits.shape == (8, 4) and rb.bits.dtype == np.uint8
+
+    def observation():
+        obs = rng.integers(0, 2, size=(2, 26)).astype(np.float32)
+        obs[:, [0, 1, 2, 13, 14, 15]] = rng.normal(size=(2, 6))
+        return obs
+
+    obs, transitions = observation(), []
+    for step in range(3):
+        real_next = observation()
+        ended = np.array([False, step == 1])
+        next_obs = real_next.copy()
+        if ended[1]:
+            next_obs[1] = observation()[1]  # auto-reset: the next step starts a new episode
+        rb.add(obs, real_next, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), episode_ended=ended)
+        transitions += [(obs[k].copy(), real_next[k].copy()) for k in range(2)]
+        obs = next_obs
+    sampled_obs, sampled_next, *_ = rb.sample(200, np.random.default_rng(1))
+    expected = {tuple(o): n for o, n in transitions}
+    for o, n in zip(sampled_obs.numpy(), sampled_next.numpy()):
+        np.testing.assert_array_equal(n, expected[tuple(o)])
+    with pytest.raises(ValueError, match="0 or 1"):
+        rb.add(np.full((2, 26), 0.5, np.float32), obs, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)),
+               episode_ended=np.zeros(2, bool))
+
+
+def test_replay_buffer_too_large_for_the_ram_fails_at_once_with_advice():
+    with pytest.raises(MemoryError, match="lower --buffer-size"):
+        ReplayBuffer(10**12, [100], [0], joint_action_size=1, n_agents=1, num_envs=1, device="cpu")
