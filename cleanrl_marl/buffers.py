@@ -2,6 +2,8 @@
 
 One buffer serves every script: transitions of all agents as joint rows, each observation stored
 once, the binary image planes of the tank observations packed 8 to a byte (docs/matd3.md#tank).
+
+`slices_of` gives each agent's block of a joint row (observations, actions) from the per-agent sizes.
 """
 
 from __future__ import annotations
@@ -11,6 +13,12 @@ from typing import Sequence
 
 import numpy as np
 import torch
+
+
+def slices_of(sizes: Sequence[int]) -> list[slice]:
+    """Consecutive slices for blocks of the given sizes: [3, 11] -> [slice(0, 3), slice(3, 14)]."""
+    ends = np.cumsum(sizes)
+    return [slice(int(end - size), int(end)) for size, end in zip(sizes, ends)]
 
 
 class ReplayBuffer:

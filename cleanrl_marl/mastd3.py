@@ -15,7 +15,8 @@ import torch.nn.functional as F
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
-from cleanrl_marl.buffers import ReplayBuffer
+from cleanrl_marl import mastd3_fast
+from cleanrl_marl.buffers import ReplayBuffer, slices_of
 from cleanrl_marl.envs import make_env, train_defaults
 from cleanrl_marl.evaluation import policy_from_actors, rollout, save_checkpoint, save_video
 
@@ -92,6 +93,8 @@ class Args:
     """K: the number of candidate actions of agent i in its softmax target"""
     beta: float = 1.0
     """the inverse temperature of the softmax over the candidates' Q-values (large: max, 0: mean)"""
+    fast_target: bool = True
+    """score the candidates with `mastd3_fast.candidate_q_values` (the same values, several times faster) instead of `candidate_q_values`"""
     eval_interval: int = 100_000
     """env steps between evaluations of the deterministic policy (0 turns evaluation off)"""
     eval_episodes: int = 10
@@ -204,44 +207,6 @@ class Critics(nn.Module):
     def forward(self, joint_obs, joint_actions):
         return self.heads(self.encode(joint_obs), joint_actions)
 
-    def candidates_forward(self, joint_features, target_actions, own_candidates, action_slices, chunk_rows=2048):
-        """Q-values of every agent's K candidates: (B, features), (B, joint_action), [(K, B, act_i)] -> (n, B, K).
-
-        State b's candidate k for agent i is the joint target action with agent i's part replaced by
-        own_candidates[i][k, b]. The same values, up to float32 rounding, as `heads` on each state
-        repeated K times with those joint actions (tests/test_mastd3_speed.py), computed several
-        times faster (docs/mastd3.md, "Speed-up of the candidate target"):
-        - the first layer's part that is the same for all of a state's candidates (observations,
-          the other agents' target actions, bias) is computed once per state: per candidate only
-          agent i's own action goes through the first layer;
-        - the candidates go through a chunk of whole candidates at a time (about `chunk_rows` rows),
-          so each layer's activations stay in the CPU cache, in buffers reused from chunk to chunk;
-          candidate-major rows make a chunk one slice and the per-state part one broadcast add;
-        - the second layer's bias b moves past its ReLU, relu(z + b) = max(z, -b) + b, and the + b
-          through the linear third layer into its bias: no pass over the rows to add b.
-        """
-        n_agents, (k, batch_size, _) = self.n_agents, own_candidates[0].shape
-        action_size, hidden = target_actions.shape[1], self.fc2.weight.shape[1]
-        w_obs, w_actions = self.fc1.weight.split([joint_features.shape[1], action_size], dim=1)
-        rows = max(1, chunk_rows // batch_size) * batch_size  # whole candidates per chunk
-        h1, h2 = target_actions.new_empty(rows, hidden), target_actions.new_empty(rows, hidden)
-        q_values = target_actions.new_empty(n_agents, k * batch_size, 1)
-        for i, s in enumerate(action_slices):
-            others = target_actions.clone()
-            others[:, s] = 0.0  # agent i's own part comes from its candidates
-            per_state = torch.addmm(self.fc1.bias[i], joint_features, w_obs[i]).addmm_(others, w_actions[i])
-            fc2_bias, fc3_weight = self.fc2.bias[i, 0], self.fc3.weight[i]
-            minus_fc2_bias = -fc2_bias
-            own_rows = own_candidates[i].reshape(k * batch_size, -1)
-            # plain matmuls per agent: about 2x faster than `baddbmm` here
-            for own, q in zip(own_rows.split(rows), q_values[i].split(rows)):
-                x = torch.mm(own, w_actions[i, s], out=h1[: len(own)])
-                F.relu_(x.view(-1, batch_size, hidden).add_(per_state))
-                x = torch.mm(x, self.fc2.weight[i], out=h2[: len(own)]).clamp_(min=minus_fc2_bias)  # relu(z + b) - b
-                torch.mm(x, fc3_weight, out=q)
-            q_values[i].add_(fc2_bias @ fc3_weight + self.fc3.bias[i])  # the + b through the third layer
-        return q_values.view(n_agents, k, batch_size).transpose(1, 2)
-
 
 def joint_actions_of(actors, obs, obs_slices):
     """Every agent's actor on its own slice of the joint observation, concatenated: (B, joint_action)."""
@@ -249,13 +214,9 @@ def joint_actions_of(actors, obs, obs_slices):
 
 
 def candidate_actions(target_actions, action_slices, num_candidates: int, noise: float, noise_clip: float):
-    """Each agent's own candidate actions: a list, agent i's (K, B, action_i), candidate-major.
-
-    Agent i's candidates are K resamplings of its target action, clip(pi'_i(o'_i) + clip(N(0, sigma^2),
-    -c, c), -1, 1), while every other agent keeps its target action (SD3's sampling, restricted to
-    one agent as in the paper's Eq. 20): the set A'_i. Only agent i's part is stored; the other
-    agents' target actions enter once per state in `Critics.candidates_forward`.
-    """
+    """Agent i's candidates A'_i, (K, B, action_i) candidate-major: K resamplings of its target action,
+    clip(pi'_i(o'_i) + clip(N(0, sigma^2), -c, c), -1, 1); every other agent keeps its target action (SD3's
+    sampling for one agent, as in the paper's Eq. 20), so only agent i's part is stored."""
     batch_size, own_candidates = target_actions.shape[0], []
     for s in action_slices:
         # drawn (B, K, action_i) as before candidate-major storage, so that a seed gives the same candidates
@@ -265,6 +226,18 @@ def candidate_actions(target_actions, action_slices, num_candidates: int, noise:
     return own_candidates
 
 
+def candidate_q_values(critics, next_obs, target_actions, own_candidates, action_slices):
+    """Q'_i(s', a) for a in A'_i: (n_agents, B, K). Candidate a is the joint target action with agent i's part
+    replaced by own_candidates[i][k] (K, B, action_i); agent i's critic scores it on each state repeated K times.
+    `mastd3_fast.candidate_q_values` computes the same values several times faster (tests/test_mastd3_speed.py)."""
+    n_agents, (k, batch_size, _) = len(action_slices), own_candidates[0].shape
+    joint = target_actions.repeat(n_agents, k, 1)  # (n_agents, K * B, joint_action), candidate-major
+    for i, s in enumerate(action_slices):
+        joint[i, :, s] = own_candidates[i].reshape(k * batch_size, -1)
+    q_values = critics.heads(critics.encode(next_obs).repeat(k, 1), joint)  # each state encoded once
+    return q_values.view(n_agents, k, batch_size).transpose(1, 2)
+
+
 def softmax_value(q_values, beta: float):
     """sum_k softmax(beta * Q)_k * Q_k over the last axis; the max is subtracted first for stability."""
     weights = torch.softmax(beta * (q_values - q_values.max(-1, keepdim=True).values), dim=-1)
@@ -272,12 +245,8 @@ def softmax_value(q_values, beta: float):
 
 
 def mastd3_target(rewards, terminations, candidate_q1, candidate_q2, gamma: float, beta: float):
-    """y_i = r_i + gamma * softmax_beta(max_j Q'_{i,j}(s', a) for a in A'_i).
-
-    candidate_q1/2: (n_agents, B, K), agent i's twin target critics on its K candidates;
-    rewards, terminations: (n_agents, B). The max (not min) of the twins offsets the softmax's
-    underestimation (the paper's choice).
-    """
+    """y_i = r_i + gamma * softmax_beta(max_j Q'_{i,j}(s', a) for a in A'_i); candidate_q1/2 (n_agents, B, K), the
+    others (n_agents, B). The max (not min) of the twins offsets the softmax's underestimation (the paper's choice)."""
     q_hat = torch.max(candidate_q1, candidate_q2)
     return rewards + gamma * (1.0 - terminations) * softmax_value(q_hat, beta)
 
@@ -321,10 +290,9 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
         next_actions = joint_actions_of(nets.target_actors, next_obs, obs_slices)
         candidates = candidate_actions(next_actions, action_slices, args.num_candidates, args.policy_noise,
                                        args.noise_clip)
-        candidate_q1 = nets.qf1_target.candidates_forward(nets.qf1_target.encode(next_obs), next_actions, candidates,
-                                                          action_slices)
-        candidate_q2 = nets.qf2_target.candidates_forward(nets.qf2_target.encode(next_obs), next_actions, candidates,
-                                                          action_slices)
+        candidate_q = mastd3_fast.candidate_q_values if args.fast_target else candidate_q_values
+        candidate_q1 = candidate_q(nets.qf1_target, next_obs, next_actions, candidates, action_slices)
+        candidate_q2 = candidate_q(nets.qf2_target, next_obs, next_actions, candidates, action_slices)
         target = mastd3_target(rewards, terminations, candidate_q1, candidate_q2, args.gamma, args.beta)
 
     actions_all = actions.expand(n_agents, -1, -1)
@@ -363,12 +331,6 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
         soft_update(nets.qf2, nets.qf2_target, args.tau)
         metrics["actor_loss"] = actor_loss.detach()
     return metrics
-
-
-def slices_of(sizes):
-    """Consecutive slices for blocks of the given sizes: [3, 11] -> [slice(0, 3), slice(3, 14)]."""
-    ends = np.cumsum(sizes)
-    return [slice(int(end - size), int(end)) for size, end in zip(sizes, ends)]
 
 
 def check_args(args: Args):

@@ -15,7 +15,7 @@ import torch.nn.functional as F
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
-from cleanrl_marl.buffers import ReplayBuffer
+from cleanrl_marl.buffers import ReplayBuffer, slices_of
 from cleanrl_marl.envs import make_env, train_defaults
 from cleanrl_marl.evaluation import policy_from_actors, rollout, save_checkpoint, save_video
 
@@ -297,12 +297,6 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
         soft_update(nets.qf2, nets.qf2_target, args.tau)
         metrics["actor_loss"] = actor_loss.detach()
     return metrics
-
-
-def slices_of(sizes):
-    """Consecutive slices for blocks of the given sizes: [3, 11] -> [slice(0, 3), slice(3, 14)]."""
-    ends = np.cumsum(sizes)
-    return [slice(int(end - size), int(end)) for size, end in zip(sizes, ends)]
 
 
 def check_args(args: Args):

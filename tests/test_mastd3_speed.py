@@ -1,8 +1,11 @@
-"""MASTD3's fast candidate target against the straightforward one, on the same tensors."""
+"""MASTD3's candidate Q-values: the script's plain formula against a definition by hand, and the fast form
+(cleanrl_marl/mastd3_fast.py) against the plain formula, on the same tensors."""
 
+import numpy as np
+import pytest
 import torch
 
-from cleanrl_marl import mastd3
+from cleanrl_marl import mastd3, mastd3_fast
 
 OBS_SIZES, ACTION_SIZES = [3, 11], [3, 5]  # heterogeneous, like speaker-listener
 
@@ -16,8 +19,8 @@ def joint_candidates(target_actions, own_candidates, action_slices):
     return joint
 
 
-def plain_candidate_q(critics, obs, joint):
-    """`heads` on each state repeated K times: the definition candidates_forward must equal."""
+def by_hand_candidate_q(critics, obs, joint):
+    """The critics on each state repeated K times, state-major: the definition of the candidates' Q-values."""
     n, batch, k, action_size = joint.shape
     repeated = obs[:, None, :].expand(-1, k, -1).reshape(batch * k, -1)
     return critics(repeated, joint.reshape(n, batch * k, action_size)).view(n, batch, k)
@@ -33,22 +36,34 @@ def setup(batch=9, k=6, seed=0):
     return critics, obs, target_actions, slices, own
 
 
-def test_candidates_forward_equals_heads_on_repeated_joint_candidates():
+def test_plain_candidate_q_values_are_the_critics_on_each_state_with_each_joint_candidate():
     critics, obs, target_actions, slices, own = setup()
     with torch.no_grad():
-        plain = plain_candidate_q(critics, obs, joint_candidates(target_actions, own, slices))
+        by_hand = by_hand_candidate_q(critics, obs, joint_candidates(target_actions, own, slices))
+        plain = mastd3.candidate_q_values(critics, obs, target_actions, own, slices)
+        one = critics(obs, joint_candidates(target_actions, own, slices)[:, :, 2])  # candidate 2 alone
+    assert plain.shape == (2, 9, 6)
+    torch.testing.assert_close(plain, by_hand)
+    torch.testing.assert_close(plain[:, :, 2], one)
+
+
+def test_fast_candidate_q_values_equal_the_plain_formula():
+    critics, obs, target_actions, slices, own = setup()
+    with torch.no_grad():
+        plain = mastd3.candidate_q_values(critics, obs, target_actions, own, slices)
         # one candidate per chunk, 4 per chunk (a ragged last chunk of 2), everything in one chunk
         for chunk_rows in (1, 36, 2048):
-            fast = critics.candidates_forward(critics.encode(obs), target_actions, own, slices, chunk_rows=chunk_rows)
+            fast = mastd3_fast.candidate_q_values(critics, obs, target_actions, own, slices, chunk_rows=chunk_rows)
             torch.testing.assert_close(fast, plain)  # float32 tolerances: the same sums, grouped differently
 
 
-def test_candidates_forward_uses_each_agents_own_candidates_and_the_others_target_actions():
+@pytest.mark.parametrize("candidate_q_values", [mastd3.candidate_q_values, mastd3_fast.candidate_q_values])
+def test_candidate_q_values_use_each_agents_own_candidates_and_the_others_target_actions(candidate_q_values):
     critics, obs, target_actions, slices, own = setup()
     changed = [own[0].clone(), own[1] + 0.3]  # move only agent 1's candidates
     with torch.no_grad():
-        before = critics.candidates_forward(obs, target_actions, own, slices)
-        after = critics.candidates_forward(obs, target_actions, changed, slices)
+        before = candidate_q_values(critics, obs, target_actions, own, slices)
+        after = candidate_q_values(critics, obs, target_actions, changed, slices)
     assert torch.equal(before[0], after[0]), "agent 0's candidates hold agent 1 at its target action"
     assert not torch.allclose(before[1], after[1])
 
@@ -66,21 +81,34 @@ def test_candidate_actions_draw_one_gaussian_block_per_agent_in_agent_order():
         assert torch.equal(own[i], expected.transpose(0, 1))
 
 
-def test_fast_target_equals_straightforward_target_with_the_same_noise():
+def test_fast_target_equals_plain_target_with_the_same_noise():
     critics_1, obs, target_actions, slices, own = setup(batch=16, k=50)
     critics_2 = mastd3.Critics(2, OBS_SIZES, sum(ACTION_SIZES), hidden_dim=8)
     rewards, terminations = torch.randn(2, 16), (torch.rand(2, 16) < 0.2).float()
-    joint = joint_candidates(target_actions, own, slices)
     with torch.no_grad():
-        plain = mastd3.mastd3_target(rewards, terminations, plain_candidate_q(critics_1, obs, joint),
-                                     plain_candidate_q(critics_2, obs, joint), 0.95, beta=2.0)
-        fast = mastd3.mastd3_target(
-            rewards, terminations, critics_1.candidates_forward(obs, target_actions, own, slices),
-            critics_2.candidates_forward(obs, target_actions, own, slices), 0.95, beta=2.0)
+        plain, fast = [mastd3.mastd3_target(rewards, terminations, q(critics_1, obs, target_actions, own, slices),
+                                            q(critics_2, obs, target_actions, own, slices), 0.95, beta=2.0)
+                       for q in (mastd3.candidate_q_values, mastd3_fast.candidate_q_values)]
     torch.testing.assert_close(fast, plain)
 
 
-def test_candidates_forward_at_the_benchmark_sizes():
+def test_update_with_the_plain_target_moves_the_critics_as_the_fast_one():
+    """`--no-fast-target` runs the plain formula: the same update, to float32 rounding."""
+    from tests.test_updates import flat, make_batch, make_nets
+
+    moved = []
+    for fast in (True, False):
+        args, nets = make_nets(mastd3, twin=True)
+        args.fast_target = fast
+        before = flat([nets.qf1, nets.qf2])
+        torch.manual_seed(5)  # the same candidate noise
+        mastd3.update(make_batch(1), nets, mastd3.slices_of(OBS_SIZES), mastd3.slices_of(ACTION_SIZES), args, 1)
+        moved.append(flat([nets.qf1, nets.qf2]) - before)
+    assert moved[0].abs().max() > 0
+    torch.testing.assert_close(moved[0], moved[1])
+
+
+def test_fast_candidate_q_values_at_the_benchmark_sizes():
     """simple_spread's sizes (3 agents, observations 18, actions 5), hidden 64, K = 50, several chunks."""
     torch.manual_seed(1)
     critics = mastd3.Critics(3, [18] * 3, 15, hidden_dim=64)
@@ -88,6 +116,26 @@ def test_candidates_forward_at_the_benchmark_sizes():
     slices = mastd3.slices_of([5] * 3)
     own = mastd3.candidate_actions(target_actions, slices, 50, noise=0.2, noise_clip=0.5)
     with torch.no_grad():
-        plain = plain_candidate_q(critics, obs, joint_candidates(target_actions, own, slices))
-        fast = critics.candidates_forward(obs, target_actions, own, slices, chunk_rows=700)  # 7 candidates a chunk
+        plain = mastd3.candidate_q_values(critics, obs, target_actions, own, slices)
+        fast = mastd3_fast.candidate_q_values(critics, obs, target_actions, own, slices, chunk_rows=700)  # 7 a chunk
+    torch.testing.assert_close(fast, plain)
+
+
+def test_fast_candidate_q_values_equal_the_plain_formula_on_tank_critics():
+    """Tank: each state's observations go through the encoder once, in both forms."""
+    from cleanrl_marl.envs import make_env
+
+    envs = make_env("tank_scoring", num_envs=3)
+    obs = torch.as_tensor(np.concatenate(envs.reset(seed=0), 1))
+    torch.manual_seed(2)
+    critics = mastd3.Critics(envs.num_agents, envs.observation_sizes, sum(envs.action_sizes), hidden_dim=16,
+                             layout=envs.observation_layouts[0], encoder_width=8)
+    target_actions = torch.rand(3, sum(envs.action_sizes)) * 2 - 1
+    slices = mastd3.slices_of(envs.action_sizes)
+    own = mastd3.candidate_actions(target_actions, slices, 5, noise=0.2, noise_clip=0.5)
+    with torch.no_grad():
+        plain = mastd3.candidate_q_values(critics, obs, target_actions, own, slices)
+        fast = mastd3_fast.candidate_q_values(critics, obs, target_actions, own, slices)
+        by_hand = by_hand_candidate_q(critics, obs, joint_candidates(target_actions, own, slices))
+    torch.testing.assert_close(plain, by_hand)
     torch.testing.assert_close(fast, plain)
