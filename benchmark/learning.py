@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from cleanrl_marl import plots, runner
+from cleanrl_marl.summaries import RunSummary, read_summary
 from cleanrl_marl.envs import make_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +51,7 @@ def random_policy_return(task: str, episodes: int = FIGURE.episodes, seed: int =
     return float(np.mean(returns[:episodes]))
 
 
-def table(summaries: list[plots.RunSummary], tasks: list[str], floors: dict[str, float]) -> list[str]:
+def table(summaries: list[RunSummary], tasks: list[str], floors: dict[str, float]) -> list[str]:
     """Markdown rows: the random floor, then each algorithm's final return, wall time and SPS per run."""
     lines = ["| task | algorithm | final return | wall s / run | SPS |", "|---|---|---|---|---|"]
     for task in tasks:
@@ -87,7 +88,7 @@ def main() -> int:
     if not finished:
         print("no run finished")
         return 1
-    summaries = [plots.read_summary(runner.summary_path(run, SUMMARIES)) for run in finished]
+    summaries = [read_summary(runner.summary_path(run, SUMMARIES)) for run in finished]
     floors = {task: random_policy_return(task) for task in args.tasks}
     result = plots.evaluate_figure(summaries, FIGURE)
 

@@ -7,7 +7,7 @@
 
 Each run is the algorithm script itself, started in its own scratch folder
 (``<scratch>/<experiment>/<run>/``: its ``runs/`` event files and ``log.txt``, not tracked). A
-run is finished once its small CSV summary (cleanrl_marl.plots) exists in
+run is finished once its small CSV summary (cleanrl_marl.summaries) exists in
 ``<summaries>/<experiment>/<run>.csv``, a folder meant to be committed: rerunning the same
 command, on any machine with the same checkout, skips those runs. A run that fails is reported
 with the tail of its log and does not stop the others. ``--ray-address`` sends the runs to a Ray
@@ -31,7 +31,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from cleanrl_marl import plots
+from cleanrl_marl import summaries
 
 ALGORITHMS = ("maddpg", "matd3", "m2atd3", "mastd3", "mathd3")
 SCRIPTS_DIR = Path(__file__).resolve().parent
@@ -54,7 +54,7 @@ class Run:
     @property
     def name(self) -> str:
         """``<env>__<algorithm>__<seed>[__<name>=<value>...]``: the summary's file name without ``.csv``."""
-        return plots.run_stem(self.env, self.algorithm, self.seed, [f"{k}={v}" for k, v in self.grid_point])
+        return summaries.run_stem(self.env, self.algorithm, self.seed, [f"{k}={v}" for k, v in self.grid_point])
 
     def arguments(self) -> list[str]:
         """The script's command-line arguments (without the interpreter and the script path)."""
@@ -62,7 +62,7 @@ class Run:
         return ["--env", self.env, "--seed", str(self.seed), *grid_args, *self.extra_args]
 
     def metadata(self) -> dict[str, str]:
-        """What the summary's header records about the run (read back by cleanrl_marl.plots)."""
+        """What the summary's header records about the run (read back by cleanrl_marl.summaries)."""
         return {
             "experiment": self.experiment,
             "algorithm": self.algorithm,
@@ -155,7 +155,7 @@ def is_finished(run: Run, summaries_dir: Path) -> bool:
     path = summary_path(run, summaries_dir)
     if not path.exists():
         return False
-    recorded = plots.read_summary(path).metadata.get("extra_args", "")
+    recorded = summaries.read_summary(path).metadata.get("extra_args", "")
     if recorded != shlex.join(run.extra_args):
         raise ValueError(
             f"{path} was made with the extra arguments {recorded!r}, not {shlex.join(run.extra_args)!r}: "
@@ -164,7 +164,7 @@ def is_finished(run: Run, summaries_dir: Path) -> bool:
     return True
 
 
-def execute(run: Run, scratch_dir: str | Path, bin_steps: int = plots.DEFAULT_BIN_STEPS) -> Outcome:
+def execute(run: Run, scratch_dir: str | Path, bin_steps: int = summaries.DEFAULT_BIN_STEPS) -> Outcome:
     """Run one script to its end in a fresh scratch folder and summarize its event files.
 
     Resolves the script and the interpreter where it runs, so that it works the same on a Ray worker."""
@@ -195,7 +195,7 @@ def summarize(run: Run, workdir: Path, wall_seconds: float, bin_steps: int) -> s
     if len(event_dirs) != 1:
         raise RuntimeError(f"expected one run folder in {workdir / 'runs'}, found {len(event_dirs)}")
     metadata = {**run.metadata(), "wall_seconds": f"{wall_seconds:.1f}"}
-    return plots.summarize_events(event_dirs[0], metadata, bin_steps)
+    return summaries.summarize_events(event_dirs[0], metadata, bin_steps)
 
 
 def tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
@@ -222,7 +222,7 @@ def run_experiment(
     scratch_dir: str | Path = DEFAULT_SCRATCH,
     jobs: int = 2,
     ray_address: str | None = None,
-    bin_steps: int = plots.DEFAULT_BIN_STEPS,
+    bin_steps: int = summaries.DEFAULT_BIN_STEPS,
     progress: bool = True,
 ) -> Report:
     """Run every run whose summary is missing, ``jobs`` at a time; report the skipped, finished and failed runs.
@@ -314,7 +314,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help=f"folder of the committed CSV summaries (default {DEFAULT_SUMMARIES})")
     parser.add_argument("--scratch", type=Path, default=DEFAULT_SCRATCH,
                         help=f"folder of the runs' event files and logs, not committed (default {DEFAULT_SCRATCH})")
-    parser.add_argument("--bin-steps", type=int, default=plots.DEFAULT_BIN_STEPS,
+    parser.add_argument("--bin-steps", type=int, default=summaries.DEFAULT_BIN_STEPS,
                         help="env steps per point of the summarized curves")
     parser.add_argument("--dry-run", action="store_true", help="list the runs and whether each is finished")
     args = parser.parse_args(argv)

@@ -1,4 +1,4 @@
-"""The plot tool on synthetic event files with known means: summaries, final values, CI bands, verdicts, CLI."""
+"""The plot tool on synthetic event files with known means: final values, CI bands, verdicts, CLI."""
 
 import math
 
@@ -9,29 +9,10 @@ pytest.importorskip("matplotlib")
 from torch.utils.tensorboard import SummaryWriter  # noqa: E402
 
 from cleanrl_marl import plots  # noqa: E402
+from cleanrl_marl.summaries import Curve, RunSummary, load_summaries, read_summary, summarize_events  # noqa: E402
+from tests.test_summaries import STEPS, write_events, write_summary  # noqa: E402
 
 T_975_DOF2 = 4.302652729911275  # the 97.5% quantile of Student's t with 2 degrees of freedom
-NUM_ENVS = 4
-STEPS = np.arange(1, 41) * 100 - 4  # episodes end every 100 env steps, like 25-step episodes on 4 copies
-
-
-def write_events(folder, env, algorithm, seed, values, steps=STEPS, key="charts/episodic_return", **extra):
-    """An event folder as a script writes it: the hyperparameters table and one scalar per step."""
-    writer = SummaryWriter(str(folder))
-    arguments = {"exp_name": algorithm, "env": env, "seed": seed, "num_envs": NUM_ENVS, "eval_episodes": 10, **extra}
-    writer.add_text("hyperparameters", "|param|value|\n|-|-|\n" + "\n".join(f"|{k}|{v}|" for k, v in arguments.items()))
-    for step, value in zip(steps, values):
-        writer.add_scalar(key, float(value), int(step))
-    writer.close()
-
-
-def write_summary(tmp_path, summaries, env, algorithm, seed, values, grid="", **kwargs):
-    events = tmp_path / "events" / f"{env}_{algorithm}_{seed}_{grid}"
-    write_events(events, env, algorithm, seed, values, **kwargs)
-    name = f"{env}__{algorithm}__{seed}" + (f"__{grid}" if grid else "")
-    (summaries / f"{name}.csv").write_text(plots.summarize_events(events, {"grid": grid}, bin_steps=1000))
-
-
 @pytest.fixture
 def fig6_summaries(tmp_path):
     """Three seeds per algorithm; seed s adds (s - 2) to a known base curve, so the spread over seeds is 1."""
@@ -45,62 +26,9 @@ def fig6_summaries(tmp_path):
     return summaries
 
 
-def test_summarize_records_the_logged_grid_arguments_and_names_files_as_the_runner(tmp_path):
-    for beta in (0.1, 10.0):
-        write_events(tmp_path / "events" / f"b{beta}", "simple_spread", "mastd3", 3, np.zeros(len(STEPS)),
-                     beta=beta, num_candidates=50)
-    plots.main(["summarize", *map(str, sorted((tmp_path / "events").iterdir())), "--experiment", "sweep",
-                "--summaries", str(tmp_path / "summaries"), "--grid", "beta", "num-candidates"])
-    folder = tmp_path / "summaries" / "sweep"
-    assert sorted(p.name for p in folder.iterdir()) == ["simple_spread__mastd3__3__beta=0.1__num-candidates=50.csv",
-                                                        "simple_spread__mastd3__3__beta=10.0__num-candidates=50.csv"]
-    summaries = plots.load_summaries(folder)
-    assert sorted(s.field("beta") for s in summaries) == ["0.1", "10.0"]
-    assert {s.field("num-candidates") for s in summaries} == {"50"}
-    with pytest.raises(ValueError, match="logged no argument 'alpha'"):
-        plots.summarize_events(tmp_path / "events" / "b0.1", grid_names=["alpha"])
-
-
-def test_summaries_load_in_seed_order(tmp_path):
-    summaries = tmp_path / "summaries"
-    summaries.mkdir()
-    for seed in (10, 2, 1, 9):
-        write_summary(tmp_path, summaries, "simple_spread", "matd3", seed, np.full(len(STEPS), float(seed)))
-    assert [s.field("seed") for s in plots.load_summaries(summaries)] == ["1", "2", "9", "10"]
-
-
-def test_summary_bins_keys_and_reads_back_the_run(tmp_path):
-    events = tmp_path / "run"
-    write_events(events, "simple_spread", "matd3", 7, np.arange(len(STEPS)), reward_mode="sum")
-    text = plots.summarize_events(events, {"experiment": "x"}, bin_steps=1000)
-    summary = plots.parse_summary(text)
-    assert summary.field("algorithm") == "matd3" and summary.field("seed") == "7"
-    assert summary.field("num_envs") == str(NUM_ENVS) and summary.field("experiment") == "x"
-    curve = summary.curve("charts/episodic_return")
-    # bin k holds steps 1000k .. 1000k + 999: the logged values 10k .. 10k + 9, of NUM_ENVS episodes each
-    np.testing.assert_array_equal(curve.steps, [996, 1996, 2996, 3996])
-    np.testing.assert_allclose(curve.values, [4.5, 14.5, 24.5, 34.5])
-    np.testing.assert_array_equal(curve.counts, [10 * NUM_ENVS] * 4)
-
-
-def test_summary_keeps_only_the_selected_keys(tmp_path):
-    events = tmp_path / "run"
-    write_events(events, "simple_spread", "matd3", 1, np.zeros(len(STEPS)), key="losses/actor_loss")
-    writer = SummaryWriter(str(events))
-    writer.add_scalar("qbias/estimate/agent_0", 1.5, 10)
-    writer.add_scalar("eval/episodic_return", 3.0, 100)
-    writer.close()
-    summary = plots.parse_summary(plots.summarize_events(events))
-    assert list(summary.curves) == ["eval/episodic_return", "qbias/estimate/agent_0"]
-    assert summary.curve("eval/episodic_return").counts.tolist() == [10]  # eval_episodes episodes per point
-    assert summary.curve("qbias/estimate/agent_0").counts.tolist() == [1]  # not episodes: one logged point
-    with pytest.raises(ValueError, match="no key 'charts/episodic_return'"):
-        summary.curve("charts/episodic_return")
-
-
 def test_final_value_averages_the_last_episodes_weighting_a_partial_bin():
-    curve = plots.Curve(np.arange(1, 6) * 1000, np.array([1.0, 2, 3, 4, 5]), np.full(5, 200))
-    summary = plots.RunSummary({}, {"k": curve})
+    curve = Curve(np.arange(1, 6) * 1000, np.array([1.0, 2, 3, 4, 5]), np.full(5, 200))
+    summary = RunSummary({}, {"k": curve})
     assert plots.final_value(summary, "k", 400) == pytest.approx(4.5)
     assert plots.final_value(summary, "k", 300) == pytest.approx((5 * 200 + 4 * 100) / 300)
     assert plots.final_value(summary, "k", 10_000) == pytest.approx(3.0)  # fewer episodes than asked: all of them
@@ -108,9 +36,9 @@ def test_final_value_averages_the_last_episodes_weighting_a_partial_bin():
 
 def test_mean_band_has_the_known_mean_and_t_interval(fig6_summaries):
     spec = plots.FIGURES["fig6"]
-    result = plots.evaluate_figure(plots.load_summaries(fig6_summaries), spec)
+    result = plots.evaluate_figure(load_summaries(fig6_summaries), spec)
     band = result.bands["simple_spread"]["MATD3"]
-    expected_mean = np.array([plots.read_summary(fig6_summaries / "simple_spread__matd3__2.csv")
+    expected_mean = np.array([read_summary(fig6_summaries / "simple_spread__matd3__2.csv")
                               .curve("charts/episodic_return").values]).ravel()
     np.testing.assert_allclose(band.mean, expected_mean, rtol=1e-5)
     # the seeds differ by -1, 0, +1: standard deviation 1, half-width t * 1 / sqrt(3)
@@ -121,8 +49,8 @@ def test_mean_band_has_the_known_mean_and_t_interval(fig6_summaries):
 
 
 def test_mean_band_interpolates_runs_logged_at_other_steps():
-    coarse = plots.Curve(np.array([0, 10, 20]), np.array([0.0, 10.0, 20.0]), np.ones(3))
-    fine = plots.Curve(np.arange(0, 25, 5), np.arange(0, 25, 5) + 2.0, np.ones(5))
+    coarse = Curve(np.array([0, 10, 20]), np.array([0.0, 10.0, 20.0]), np.ones(3))
+    fine = Curve(np.arange(0, 25, 5), np.arange(0, 25, 5) + 2.0, np.ones(5))
     band = plots.mean_band([coarse, fine])
     np.testing.assert_array_equal(band.steps, [0, 10, 20])
     np.testing.assert_allclose(band.mean, [1.0, 11.0, 21.0])
@@ -195,7 +123,7 @@ def test_default_runs_from_another_folder_join_a_sweep_line(tmp_path, capsys):
         for algorithm in ("m2atd3", "matd3"):
             write_summary(tmp_path, default_runs, "simple_spread", algorithm, seed,
                           np.full(len(STEPS), -40.0 + 0.5 * (seed - 2)))
-    summaries = plots.load_summaries([sweep, default_runs], {"algorithm": ["m2atd3"]}, {"alpha": "0.5"})
+    summaries = load_summaries([sweep, default_runs], {"algorithm": ["m2atd3"]}, {"alpha": "0.5"})
     assert sorted(s.field("alpha") for s in summaries) == ["0.2"] * 3 + ["0.5"] * 3 + ["0.8"] * 3
     plots.main(["fig7", "--summaries", str(sweep), str(default_runs), "--only", "algorithm=m2atd3",
                 "--defaults", "alpha=0.5", "--out", str(tmp_path / "out")])
@@ -207,7 +135,7 @@ def test_default_runs_from_another_folder_join_a_sweep_line(tmp_path, capsys):
 
 
 def test_bad_claims_and_filters_are_named(fig6_summaries, tmp_path):
-    summaries = plots.load_summaries(fig6_summaries)
+    summaries = load_summaries(fig6_summaries)
     spec = plots.FigureSpec("t", ("charts/episodic_return",), "y", ("env",), ("algorithm",), claims=("ddpg>matd3",))
     with pytest.raises(ValueError, match=r"claim 'ddpg>matd3': no line labelled \['ddpg'\]"):
         plots.evaluate_figure(summaries, spec, strict_claims=True)
@@ -241,8 +169,8 @@ def test_fig5_draws_estimate_and_true_value_per_algorithm(tmp_path, capsys):
             for step in np.arange(1, 6) * 5000:
                 writer.add_scalar("qbias/true_value", -10.0 + seed, int(step))
             writer.close()
-            (summaries / f"{algorithm}{seed}.csv").write_text(plots.summarize_events(events, bin_steps=5000))
-    result = plots.evaluate_figure(plots.load_summaries(summaries), plots.FIGURES["fig5"])
+            (summaries / f"{algorithm}{seed}.csv").write_text(summarize_events(events, bin_steps=5000))
+    result = plots.evaluate_figure(load_summaries(summaries), plots.FIGURES["fig5"])
     assert set(result.bands) == {"MATD3", "M2ATD3"}
     matd3 = result.bands["MATD3"]
     np.testing.assert_allclose(matd3["estimate"].mean - matd3["true value"].mean, -2.0, rtol=1e-5)
@@ -261,7 +189,7 @@ def test_fig5_bias_judges_the_sign_of_each_bias_and_the_differences(tmp_path, ca
             values = np.r_[50.0, 50.0, np.full(5, bias + (seed - 2) / 2)]
             write_summary(tmp_path, summaries, "simple_spread", algorithm, seed, values, steps=steps, key="qbias/bias")
     spec = plots.FIGURES["fig5_bias"]
-    result = plots.evaluate_figure(plots.load_summaries(summaries), spec)
+    result = plots.evaluate_figure(load_summaries(summaries), spec)
     finals = result.finals["simple_spread"]
     np.testing.assert_allclose(finals["MATD3"], [-2.5, -2.0, -1.5])
     verdicts = {v.claim: v.comparison for v in result.verdicts}
@@ -291,7 +219,7 @@ def test_fig5_true_compares_the_last_true_values_with_maddpgs(tmp_path):
             values = np.r_[-60.0, -60.0, np.full(5, level + (seed - 2))]
             write_summary(tmp_path, summaries, "simple_spread", algorithm, seed, values, steps=steps,
                           key="qbias/true_value")
-    result = plots.evaluate_figure(plots.load_summaries(summaries), plots.FIGURES["fig5_true"])
+    result = plots.evaluate_figure(load_summaries(summaries), plots.FIGURES["fig5_true"])
     np.testing.assert_allclose(result.finals["simple_spread"]["MATD3"], [-16.0, -15.0, -14.0])
     verdicts = {v.claim: v.comparison.verdict for v in result.verdicts}
     assert verdicts == {"MATD3 > MADDPG": "held", "M2ATD3 > MADDPG": "not separable at this budget"}

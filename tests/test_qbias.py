@@ -10,7 +10,7 @@ import pytest
 
 from cleanrl_marl import qbias
 from cleanrl_marl.envs import make_env
-from cleanrl_marl.plots import parse_summary, summarize_events
+from cleanrl_marl.summaries import parse_summary, summarize_events
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -2,7 +2,8 @@
 
 import pytest
 
-from cleanrl_marl import plots, runner
+from cleanrl_marl import runner
+from cleanrl_marl.summaries import read_summary
 
 # a few seconds per run: 400 env steps on 2 copies, learning from step 100
 TINY = ["--total-timesteps", "400", "--learning-starts", "100", "--batch-size", "32", "--num-envs", "2",
@@ -70,7 +71,7 @@ def test_a_crash_is_reported_the_others_finish_and_a_rerun_skips_what_finished(t
     [finished] = report.finished
     path = runner.summary_path(finished.run, summaries)
     assert path == summaries / "t" / "simple_spread__matd3__1.csv"
-    summary = plots.read_summary(path)
+    summary = read_summary(path)
     assert summary.field("algorithm") == "matd3" and summary.field("num_envs") == "2"
     assert summary.field("extra_args") == " ".join(TINY)
     assert summary.curve("charts/episodic_return").steps[-1] == 398  # the last of 16 episodes of 25 steps
@@ -117,4 +118,4 @@ def test_ray_runs_a_grid_on_a_local_instance(tmp_path):
         ray.shutdown()
     assert [o.run.env for o in report.finished] == ["simple_spread"]
     assert [o.run.env for o in report.failed] == ["no_such_env"] and "no_such_env" in report.failed[0].log_tail
-    assert plots.read_summary(tmp_path / "s" / "r" / "simple_spread__matd3__1.csv").field("experiment") == "r"
+    assert read_summary(tmp_path / "s" / "r" / "simple_spread__matd3__1.csv").field("experiment") == "r"
