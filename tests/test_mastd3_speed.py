@@ -98,7 +98,7 @@ def test_update_with_the_plain_target_moves_the_critics_as_the_fast_one():
 
     moved = []
     for fast in (True, False):
-        args, nets = make_nets(mastd3, twin=True)
+        args, nets = make_nets(mastd3)
         args.fast_target = fast
         before = flat([nets.qf1, nets.qf2])
         torch.manual_seed(5)  # the same candidate noise

@@ -1,8 +1,9 @@
-"""The target computations of the four scripts, on hand-made tensors."""
+"""The target computations of the five scripts, on hand-made tensors."""
 
+import pytest
 import torch
 
-from cleanrl_marl import m2atd3, maddpg, mastd3, matd3
+from cleanrl_marl import m2atd3, maddpg, mastd3, matd3, mathd3
 
 GAMMA = 0.9
 # 3 agents, batch of 2
@@ -111,3 +112,35 @@ def test_per_agent_gradient_clipping_matches_clipping_each_agent_alone():
     assert norms_before[0] > 0.5 and norms_before[1] < 0.5
     torch.testing.assert_close(norms_after[0], torch.tensor(0.5), rtol=1e-4, atol=1e-5)
     torch.testing.assert_close(norms_after[1], norms_before[1])
+
+
+# MATHD3 (paper Eq. 13), H_: 2 agents, batch of 3
+H_R = torch.tensor([[1.0, -1.0, 0.5], [0.0, 2.0, -0.5]])
+H_DONE = torch.tensor([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+H_Q1 = torch.tensor([[2.0, 3.0, -1.0], [4.0, -2.0, 0.0]])
+H_Q2 = torch.tensor([[1.0, 5.0, -3.0], [6.0, -1.0, 1.0]])
+H_Q3 = torch.tensor([[10.0, 7.0, 2.0], [-4.0, 8.0, 3.0]])
+
+
+def test_mathd3_alpha_one_equals_matd3():
+    torch.testing.assert_close(mathd3.mathd3_target(H_R, H_DONE, H_Q1, H_Q2, H_Q3, 0.9, alpha=1.0),
+                               matd3.matd3_target(H_R, H_DONE, H_Q1, H_Q2, 0.9))
+
+
+def test_mathd3_alpha_zero_bootstraps_from_the_third_critic_alone():
+    torch.testing.assert_close(mathd3.mathd3_target(H_R, H_DONE, H_Q1, H_Q2, H_Q3, 0.9, alpha=0.0), H_R + 0.9 * (1 - H_DONE) * H_Q3)
+
+
+def test_mathd3_weighs_min_of_twins_against_third_critic_by_hand():
+    y = mathd3.mathd3_target(H_R, H_DONE, H_Q1, H_Q2, H_Q3, 0.5, alpha=0.25)
+    # agent 0, sample 0: 1 + 0.5 * (0.25 * min(2, 1) + 0.75 * 10); sample 1 ended: -1
+    assert y[0, 0].item() == pytest.approx(1 + 0.5 * (0.25 * 1 + 0.75 * 10))
+    assert y[0, 1].item() == pytest.approx(-1.0)
+    assert y[1, 1].item() == pytest.approx(2 + 0.5 * (0.25 * -2 + 0.75 * 8))
+
+
+def test_third_critic_changes_the_target_only_when_alpha_is_below_one():
+    torch.manual_seed(1)
+    next_q = [torch.randn(2, 5) for _ in range(3)]
+    r, done = torch.randn(2, 5), torch.zeros(2, 5)
+    assert not torch.allclose(mathd3.mathd3_target(r, done, *next_q, 0.95, 0.5), matd3.matd3_target(r, done, *next_q[:2], 0.95))

@@ -1,4 +1,4 @@
-"""The scripts' update functions: policy delay, which parameters move, losses per agent."""
+"""The five scripts' update functions: policy delay, which parameters move, losses per agent, the tank networks."""
 
 import copy
 
@@ -6,12 +6,20 @@ import numpy as np
 import pytest
 import torch
 
-from cleanrl_marl import m2atd3, maddpg, mastd3, matd3
+from cleanrl_marl import m2atd3, maddpg, mastd3, matd3, mathd3
 
 OBS_SIZES, ACTION_SIZES = [3, 11], [3, 5]  # heterogeneous, like speaker-listener
 
 
-def make_nets(script, twin: bool, optimizer=lambda params: torch.optim.Adam(params, lr=1e-2)):
+SCRIPTS = [maddpg, matd3, m2atd3, mastd3, mathd3]
+
+
+def critic_names(script) -> list[str]:
+    """The script's critic sets as `Networks` names them: MADDPG one, MATHD3 three, the others twins."""
+    return {maddpg: ["qf"], mathd3: ["qf1", "qf2", "qf3"]}.get(script, ["qf1", "qf2"])
+
+
+def make_nets(script, optimizer=lambda params: torch.optim.Adam(params, lr=1e-2)):
     torch.manual_seed(0)
     args = script.Args(batch_size=16, hidden_dim=8)
     if hasattr(args, "num_candidates"):
@@ -19,12 +27,21 @@ def make_nets(script, twin: bool, optimizer=lambda params: torch.optim.Adam(para
     n = len(OBS_SIZES)
     joint_obs, joint_act = sum(OBS_SIZES), sum(ACTION_SIZES)
     actors = [script.Actor(o, a, 8) for o, a in zip(OBS_SIZES, ACTION_SIZES)]
-    target_actors = copy.deepcopy(actors)
-    critics = [script.Critics(n, OBS_SIZES, joint_act, 8) for _ in range(2 if twin else 1)]
-    target_critics = copy.deepcopy(critics)
-    q_optimizer = optimizer([p for c in critics for p in c.parameters()])
+    critics = {name: script.Critics(n, OBS_SIZES, joint_act, 8) for name in critic_names(script)}
+    critics.update({f"{name}_target": copy.deepcopy(critic) for name, critic in list(critics.items())})
+    q_optimizer = optimizer([p for name in critic_names(script) for p in critics[name].parameters()])
     actor_optimizer = optimizer([p for a in actors for p in a.parameters()])
-    return args, script.Networks(actors, target_actors, *critics, *target_critics, actor_optimizer, q_optimizer)
+    return args, script.Networks(actors=actors, target_actors=copy.deepcopy(actors), **critics,
+                                 actor_optimizer=actor_optimizer, q_optimizer=q_optimizer)
+
+
+def critics_of(script, nets, targets=False) -> list:
+    return [getattr(nets, name + ("_target" if targets else "")) for name in critic_names(script)]
+
+
+def update(script, nets, args, update_index, batch=None):
+    return script.update(make_batch(update_index) if batch is None else batch, nets, script.slices_of(OBS_SIZES),
+                         script.slices_of(ACTION_SIZES), args, update_index)
 
 
 def make_batch(seed=0, batch=16):
@@ -41,50 +58,49 @@ def flat(modules):
     return torch.cat([p.detach().flatten().clone() for m in modules for p in m.parameters()])
 
 
-@pytest.mark.parametrize("script", [matd3, m2atd3, mastd3])
+@pytest.mark.parametrize("script", [matd3, m2atd3, mastd3, mathd3])
 def test_policy_delay_actors_and_targets_change_only_every_dth_update(script):
-    args, nets = make_nets(script, twin=True)
+    args, nets = make_nets(script)
     args.policy_frequency = 3
-    actors, target_actors, qf1, qf2 = nets.actors, nets.target_actors, nets.qf1, nets.qf2
-    qf1_target, qf2_target = nets.qf1_target, nets.qf2_target
-    obs_slices, action_slices = script.slices_of(OBS_SIZES), script.slices_of(ACTION_SIZES)
+    critics, targets = critics_of(script, nets), critics_of(script, nets, targets=True)
     for update_index in range(7):
-        before_actor, before_targets = flat(actors), flat(target_actors + [qf1_target, qf2_target])
-        before_critic = flat([qf1, qf2])
-        metrics = script.update(make_batch(update_index), nets, obs_slices, action_slices, args, update_index)
-        actor_moved = not torch.equal(before_actor, flat(actors))
-        targets_moved = not torch.equal(before_targets, flat(target_actors + [qf1_target, qf2_target]))
-        assert not torch.equal(before_critic, flat([qf1, qf2])), "critics update every call"
+        before_actor, before_targets = flat(nets.actors), flat(nets.target_actors + targets)
+        before_critics = [flat([critic]) for critic in critics]
+        metrics = update(script, nets, args, update_index)
+        actor_moved = not torch.equal(before_actor, flat(nets.actors))
+        targets_moved = not torch.equal(before_targets, flat(nets.target_actors + targets))
+        assert all(not torch.equal(b, flat([c])) for b, c in zip(before_critics, critics)), "every critic, every call"
         assert actor_moved == (update_index % 3 == 0)
         assert targets_moved == (update_index % 3 == 0)
         assert ("actor_loss" in metrics) == (update_index % 3 == 0)
         assert metrics["qf1_loss"].shape == (2,)
+        if script is mathd3:
+            assert metrics["qf3_loss"].shape == (2,)
 
 
 def test_maddpg_updates_actor_critic_and_targets_every_call():
-    args, nets = make_nets(maddpg, twin=False)
-    actors, target_actors, qf, qf_target = nets.actors, nets.target_actors, nets.qf, nets.qf_target
+    args, nets = make_nets(maddpg)
     for update_index in range(3):
-        before = [flat(actors), flat(target_actors), flat([qf]), flat([qf_target])]
-        maddpg.update(make_batch(update_index), nets, maddpg.slices_of(OBS_SIZES),
-                      maddpg.slices_of(ACTION_SIZES), args, update_index)
-        after = [flat(actors), flat(target_actors), flat([qf]), flat([qf_target])]
-        assert all(not torch.equal(b, a) for b, a in zip(before, after))
+        modules = [nets.actors, nets.target_actors, [nets.qf], [nets.qf_target]]
+        before = [flat(m) for m in modules]
+        update(maddpg, nets, args, update_index)
+        assert all(not torch.equal(b, flat(m)) for b, m in zip(before, modules))
 
 
-def test_actor_update_moves_each_actor_only_through_its_own_critic():
-    """Agent 0's actor loss must not depend on agent 1's critic: zeroing critic 1 leaves actor 0's step."""
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_actor_update_moves_each_actor_only_through_its_own_critic(script):
+    """Agent 0's actor loss must not depend on agent 1's critic: scrambling critic 1 leaves actor 0's step."""
     # plain SGD: Adam's first step amplifies float rounding of near-zero gradients
     sgd = lambda params: torch.optim.SGD(params, lr=1e-2)
-    args, nets = make_nets(matd3, twin=True, optimizer=sgd)
-    _, nets_b = make_nets(matd3, twin=True, optimizer=sgd)
-    obs_slices, action_slices = matd3.slices_of(OBS_SIZES), matd3.slices_of(ACTION_SIZES)
+    args, nets = make_nets(script, optimizer=sgd)
+    _, nets_b = make_nets(script, optimizer=sgd)
+    followed = critics_of(script, nets_b)[0]  # the critic set the actors follow (qf, or qf1)
     with torch.no_grad():  # scramble agent 1's critic in copy b
-        for layer in (nets_b.qf1.fc1, nets_b.qf1.fc2, nets_b.qf1.fc3):
+        for layer in (followed.fc1, followed.fc2, followed.fc3):
             layer.weight[1].normal_()
     batch = make_batch(3)
-    matd3.update(batch, nets, obs_slices, action_slices, args, 0)
-    matd3.update(batch, nets_b, obs_slices, action_slices, args, 0)
+    update(script, nets, args, 0, batch)
+    update(script, nets_b, args, 0, batch)
     assert torch.allclose(flat([nets.actors[0]]), flat([nets_b.actors[0]]), atol=1e-6)
     assert not torch.allclose(flat([nets.actors[1]]), flat([nets_b.actors[1]]))
 
@@ -131,23 +147,22 @@ def test_tank_critics_encode_every_tank_with_one_encoder_and_see_every_action():
     assert base.shape == (3, 2)
 
 
-@pytest.mark.parametrize("script", [maddpg, matd3])
+@pytest.mark.parametrize("script", SCRIPTS)
 def test_actor_regularization_pulls_pre_tanh_outputs_toward_zero(script):
     """With a flat critic (zero heads) only openai/maddpg's penalty moves the actors, toward smaller pre-tanh outputs."""
     sgd = lambda params: torch.optim.SGD(params, lr=0.1)
     for weight in (0.0, 1e-1):
-        args, nets = make_nets(script, twin=script is not maddpg, optimizer=sgd)
+        args, nets = make_nets(script, optimizer=sgd)
         args.actor_regularization, args.policy_frequency = weight, 1
-        critics = [nets.qf] if script is maddpg else [nets.qf1, nets.qf2]
         with torch.no_grad():
-            for critic in critics:
+            for critic in critics_of(script, nets):
                 for layer in (critic.fc1, critic.fc2, critic.fc3):
                     layer.weight.zero_(), layer.bias.zero_()
         obs = make_batch(0)[0]
         before = [actor.pre_activation(obs[:, s]).abs().mean().item()
                   for actor, s in zip(nets.actors, script.slices_of(OBS_SIZES))]
         actor_before = flat(nets.actors)
-        script.update(make_batch(0), nets, script.slices_of(OBS_SIZES), script.slices_of(ACTION_SIZES), args, 0)
+        update(script, nets, args, 0, make_batch(0))
         after = [actor.pre_activation(obs[:, s]).abs().mean().item()
                  for actor, s in zip(nets.actors, script.slices_of(OBS_SIZES))]
         if weight == 0.0:
