@@ -2,7 +2,7 @@
 
     python benchmark/tank_diagnostics.py actions CHECKPOINT      # is the actor saturated / state-dependent?
     python benchmark/tank_diagnostics.py moves CHECKPOINT [--noise 0.3] [--by-distance]   # why do the tanks not move?
-    python benchmark/tank_diagnostics.py critic [--lr 5e-4] [--no-image] [--updates 1200]
+    python benchmark/tank_diagnostics.py critic CHECKPOINT [--lr 5e-4] [--no-image] [--updates 1200]
 
 ``actions``: the checkpoint's deterministic actions on the 20 evaluation start states (seed
 10,000): mean |move_x|, |move_y|, and for agent 0 the nearest point's relative position beside
@@ -19,7 +19,13 @@ before the noise and the mask): a direction that shrinks the Manhattan distance 
 point, another direction, or the dead zone. ``--by-distance`` also splits the outcomes by the
 tank's distance (tiles) to the nearest point.
 
-``critic``: can MATD3's critic learn which way is good from uniformly random data? 20,000
+``critic``: can the checkpoint's critic (every agent's first critic, as saved) learn which way is
+good from uniformly random data? A checkpoint of a run that made no update holds the script's
+freshly initialised critic:
+
+    python cleanrl_marl/matd3.py --env tank_scoring --total-timesteps 8 --eval-interval 0 --save-model
+
+20,000
 random transitions (8 copies x 2,500 steps), then critic-only updates at batch 512 (the targets
 use random next actions, i.e. the random policy's values). Every 400 updates, on 512 states
 sampled from the same buffer (not held out: the buffer's 40 episodes are all it has seen): how
@@ -31,12 +37,12 @@ two directions do; chance about 0.45), and the main direction's Q advantage over
 from __future__ import annotations
 
 import argparse
+import copy
 
 import numpy as np
 import torch
 
-from cleanrl_marl import matd3
-from cleanrl_marl.envs import make_env
+from cleanrl_marl.buffers import ReplayBuffer
 from cleanrl_marl.evaluation import load_checkpoint, make_eval_env
 from tank import scoring_v0
 from tank.game import COL_STEP, ROW_STEP, action_direction
@@ -149,13 +155,14 @@ def classify_moves(path: str, noise: float, by_distance: bool = False) -> None:
                   + ", ".join(f"{name} {count / n:.0%}" for name, count in bucket.items() if count))
 
 
-def check_critic(lr: float, zero_image: bool, updates: int) -> None:
+def check_critic(path: str, lr: float, zero_image: bool, updates: int) -> None:
     rng = np.random.default_rng(0)
     torch.manual_seed(0)
-    envs = make_env("tank_scoring", 8)
+    checkpoint = load_checkpoint(path)
+    envs = make_eval_env(checkpoint, 8)
     n, layout, joint_action = envs.num_agents, envs.observation_layouts[0], sum(envs.action_sizes)
     image_size = int(np.prod(layout.image_shape))
-    buffer = matd3.ReplayBuffer(40_000, envs.observation_sizes, [image_size] * n, joint_action, n, 8, "cpu")
+    buffer = ReplayBuffer(40_000, envs.observation_sizes, [image_size] * n, joint_action, n, 8, "cpu")
     obs = envs.reset(seed=0)
     for _ in range(2_500):
         actions = rng.uniform(-1, 1, (8, joint_action)).astype(np.float32)
@@ -174,11 +181,10 @@ def check_critic(lr: float, zero_image: bool, updates: int) -> None:
             joint_obs = joint_obs.view(len(joint_obs), -1)
         return joint_obs
 
-    def make():
-        return matd3.Critics(n, envs.observation_sizes, joint_action, 128, layout, 64)
-
-    critic, target = make(), make()
-    target.load_state_dict(critic.state_dict())
+    # the saved program of every agent's critic 1: (joint_obs (B, J), joint_actions (n, B, A)) -> (n, B);
+    # its parameters train like the script's network's (no script is imported)
+    critic = checkpoint.critic_1
+    target = copy.deepcopy(critic)
     optimizer = torch.optim.Adam(critic.parameters(), lr=lr)
     probe = prepare(buffer.sample(512, np.random.default_rng(99))[0])
     near, good = nearest_point_direction(probe[:, :size].numpy(), layout)
@@ -192,14 +198,16 @@ def check_critic(lr: float, zero_image: bool, updates: int) -> None:
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        matd3.soft_update(critic, target, 0.01)
+        with torch.no_grad():
+            for param, target_param in zip(critic.parameters(), target.parameters()):
+                target_param.lerp_(param, 0.01)  # the soft update, tau 0.01
         if update % 400 == 0:
             with torch.no_grad():
-                features, q = critic.encode(probe), []
+                q = []
                 for direction in DIRECTIONS:
                     joint = torch.zeros(n, 512, joint_action)
                     joint[:, :, :2] = direction  # agent 0's move; the others stand still
-                    q.append(critic.heads(features, joint)[0])
+                    q.append(critic(probe, joint)[0])
             q = torch.stack(q, 1).numpy()
             accuracy = (q.argmax(1) == good).mean()
             closer = shrinking[np.arange(512), q.argmax(1)].mean()
@@ -219,6 +227,7 @@ def main() -> None:
     moves.add_argument("--noise", type=float, default=0.0, help="std of Gaussian action noise (0: deterministic)")
     moves.add_argument("--by-distance", action="store_true", help="also the outcomes per distance to the nearest point")
     critic = commands.add_parser("critic", help="offline critic learning check on random data")
+    critic.add_argument("checkpoint", help="whose first critic to train (a run with no updates: a fresh one)")
     critic.add_argument("--lr", type=float, default=5e-4)
     critic.add_argument("--no-image", action="store_true", help="zero the image part of every observation")
     critic.add_argument("--updates", type=int, default=1200)
@@ -228,7 +237,7 @@ def main() -> None:
     elif args.command == "moves":
         classify_moves(args.checkpoint, args.noise, args.by_distance)
     else:
-        check_critic(args.lr, args.no_image, args.updates)
+        check_critic(args.checkpoint, args.lr, args.no_image, args.updates)
 
 
 if __name__ == "__main__":
