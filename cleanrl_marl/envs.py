@@ -1,6 +1,6 @@
 """Environments by id, vectorised, with the same arrays for every algorithm script.
 
-This is the one module the four algorithm scripts share. Every env id is one :class:`EnvSpec` in
+This is the one module the five algorithm scripts share. Every env id is one :class:`EnvSpec` in
 :data:`REGISTRY`; ``make_env(env_id, num_envs)`` looks it up and returns a :class:`VecEnv`:
 ``num_envs`` copies of a multi-agent task stepped together, with auto-reset, that speaks in
 per-agent numpy arrays instead of PettingZoo's dicts:
