@@ -238,17 +238,14 @@ def candidate_q_values(critics, next_obs, target_actions, own_candidates, action
     return q_values.view(n_agents, k, batch_size).transpose(1, 2)
 
 
-def softmax_value(q_values, beta: float):
-    """sum_k softmax(beta * Q)_k * Q_k over the last axis; the max is subtracted first for stability."""
-    weights = torch.softmax(beta * (q_values - q_values.max(-1, keepdim=True).values), dim=-1)
-    return (weights * q_values).sum(-1)
-
-
 def mastd3_target(rewards, terminations, candidate_q1, candidate_q2, gamma: float, beta: float):
-    """y_i = r_i + gamma * softmax_beta(max_j Q'_{i,j}(s', a) for a in A'_i); candidate_q1/2 (n_agents, B, K), the
-    others (n_agents, B). The max (not min) of the twins offsets the softmax's underestimation (the paper's choice)."""
+    """y_i = r_i + gamma * sum_a softmax(beta * Q_hat)(a) * Q_hat(a), Q_hat(a) = max_j Q'_{i,j}(s', a) for a in A'_i.
+
+    candidate_q1/2 (n_agents, B, K), the others (n_agents, B). The max (not min) of the twins offsets the
+    softmax's underestimation (the paper's choice); the max Q_hat is subtracted first for stability."""
     q_hat = torch.max(candidate_q1, candidate_q2)
-    return rewards + gamma * (1.0 - terminations) * softmax_value(q_hat, beta)
+    weights = torch.softmax(beta * (q_hat - q_hat.max(-1, keepdim=True).values), dim=-1)
+    return rewards + gamma * (1.0 - terminations) * (weights * q_hat).sum(-1)
 
 
 def clip_grad_norm_per_agent(critics: Critics, max_norm: float):
