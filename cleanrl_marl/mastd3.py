@@ -15,6 +15,8 @@ import torch.nn.functional as F
 import tyro
 from torch.utils.tensorboard import SummaryWriter
 
+from cleanrl_marl import mastd3_fast
+from cleanrl_marl.buffers import ReplayBuffer, slices_of
 from cleanrl_marl.envs import make_env, train_defaults
 from cleanrl_marl.evaluation import policy_from_actors, rollout, save_checkpoint, save_video
 
@@ -91,6 +93,8 @@ class Args:
     """K: the number of candidate actions of agent i in its softmax target"""
     beta: float = 1.0
     """the inverse temperature of the softmax over the candidates' Q-values (large: max, 0: mean)"""
+    fast_target: bool = True
+    """score the candidates with `mastd3_fast.candidate_q_values` (the same values, several times faster) instead of `candidate_q_values`"""
     eval_interval: int = 100_000
     """env steps between evaluations of the deterministic policy (0 turns evaluation off)"""
     eval_episodes: int = 10
@@ -203,131 +207,6 @@ class Critics(nn.Module):
     def forward(self, joint_obs, joint_actions):
         return self.heads(self.encode(joint_obs), joint_actions)
 
-    def candidates_forward(self, joint_features, target_actions, own_candidates, action_slices, chunk_rows=2048):
-        """Q-values of every agent's K candidates: (B, features), (B, joint_action), [(K, B, act_i)] -> (n, B, K).
-
-        State b's candidate k for agent i is the joint target action with agent i's part replaced by
-        own_candidates[i][k, b]. The same values, up to float32 rounding, as `heads` on each state
-        repeated K times with those joint actions (tests/test_mastd3_speed.py), computed several
-        times faster (docs/mastd3.md, "Speed-up of the candidate target"):
-        - the first layer's part that is the same for all of a state's candidates (observations,
-          the other agents' target actions, bias) is computed once per state: per candidate only
-          agent i's own action goes through the first layer;
-        - the candidates go through a chunk of whole candidates at a time (about `chunk_rows` rows),
-          so each layer's activations stay in the CPU cache, in buffers reused from chunk to chunk;
-          candidate-major rows make a chunk one slice and the per-state part one broadcast add;
-        - the second layer's bias b moves past its ReLU, relu(z + b) = max(z, -b) + b, and the + b
-          through the linear third layer into its bias: no pass over the rows to add b.
-        """
-        n_agents, (k, batch_size, _) = self.n_agents, own_candidates[0].shape
-        action_size, hidden = target_actions.shape[1], self.fc2.weight.shape[1]
-        w_obs, w_actions = self.fc1.weight.split([joint_features.shape[1], action_size], dim=1)
-        rows = max(1, chunk_rows // batch_size) * batch_size  # whole candidates per chunk
-        h1, h2 = target_actions.new_empty(rows, hidden), target_actions.new_empty(rows, hidden)
-        q_values = target_actions.new_empty(n_agents, k * batch_size, 1)
-        for i, s in enumerate(action_slices):
-            others = target_actions.clone()
-            others[:, s] = 0.0  # agent i's own part comes from its candidates
-            per_state = torch.addmm(self.fc1.bias[i], joint_features, w_obs[i]).addmm_(others, w_actions[i])
-            fc2_bias, fc3_weight = self.fc2.bias[i, 0], self.fc3.weight[i]
-            minus_fc2_bias = -fc2_bias
-            own_rows = own_candidates[i].reshape(k * batch_size, -1)
-            # plain matmuls per agent: about 2x faster than `baddbmm` here
-            for own, q in zip(own_rows.split(rows), q_values[i].split(rows)):
-                x = torch.mm(own, w_actions[i, s], out=h1[: len(own)])
-                F.relu_(x.view(-1, batch_size, hidden).add_(per_state))
-                x = torch.mm(x, self.fc2.weight[i], out=h2[: len(own)]).clamp_(min=minus_fc2_bias)  # relu(z + b) - b
-                torch.mm(x, fc3_weight, out=q)
-            q_values[i].add_(fc2_bias @ fc3_weight + self.fc3.bias[i])  # the + b through the third layer
-        return q_values.view(n_agents, k, batch_size).transpose(1, 2)
-
-
-class ReplayBuffer:
-    """Transitions of all agents as joint rows; each observation is stored once, binary image planes as bits.
-
-    Row r holds copy k's joint observation of one step, r = (step * num_envs + k) % capacity. Its next
-    observation is row r + num_envs, except for the newest step (kept in `latest_next_obs`) and for
-    transitions that ended an episode (their real last observation is kept in `final_obs`). The
-    observation part of agent j sized `binary_sizes[j]` at its end holds only 0 and 1 (tank images).
-    """
-
-    def __init__(self, capacity: int, observation_sizes, binary_sizes, joint_action_size: int, n_agents: int,
-                 num_envs: int, device):
-        capacity = -(-capacity // num_envs) * num_envs  # whole steps: the next observation is num_envs rows on
-        self.capacity, self.num_envs, self.device, self.size, self.pos = capacity, num_envs, device, 0, 0
-        self.dense_slices, self.binary_slices, self.bit_slices = [], [], []
-        start, dense, bits = 0, 0, 0
-        for obs_size, binary_size in zip(observation_sizes, binary_sizes):
-            dense_size, packed_size = obs_size - binary_size, -(-binary_size // 8)
-            self.dense_slices.append((slice(start, start + dense_size), slice(dense, dense + dense_size)))
-            self.binary_slices.append(slice(start + dense_size, start + obs_size))
-            self.bit_slices.append(slice(bits, bits + packed_size))
-            start, dense, bits = start + obs_size, dense + dense_size, bits + packed_size
-        self.joint_obs_size = start
-        needed = capacity * (4 * (dense + joint_action_size + 2 * n_agents) + bits)
-        available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        if needed > 0.8 * available:  # fail now with advice, not later with the OOM killer
-            raise MemoryError(f"a replay buffer of {capacity:,} transitions needs {needed / 2**30:.1f} GiB "
-                              f"of {available / 2**30:.1f} GiB RAM: lower --buffer-size")
-        self.dense = np.zeros((capacity, dense), dtype=np.float32)
-        self.bits = np.zeros((capacity, bits), dtype=np.uint8)
-        self.actions = np.zeros((capacity, joint_action_size), dtype=np.float32)
-        self.rewards = np.zeros((capacity, n_agents), dtype=np.float32)
-        self.terminations = np.zeros((capacity, n_agents), dtype=np.float32)
-        self.latest_next_obs = np.zeros((num_envs, self.joint_obs_size), dtype=np.float32)
-        self.final_obs = {}  # row -> packed real last observation of an episode that ended there
-        self.has_final_obs = np.zeros(capacity, dtype=bool)
-        self.has_bits = bits > 0  # MPE: no binary parts, the dense rows are the observations
-
-    def pack(self, obs):
-        """Joint observations (N, joint_obs) -> (dense floats, packed bits); refuses non-binary image values."""
-        if not self.has_bits:
-            return obs, self.bits[: len(obs)]
-        dense = np.concatenate([obs[:, source] for source, _ in self.dense_slices], 1)
-        binary = [obs[:, s] for s in self.binary_slices]
-        if not all(((b == 0.0) | (b == 1.0)).all() for b in binary):
-            raise ValueError("observation values stored as bits must be 0 or 1")
-        return dense, np.concatenate([np.packbits(b.astype(np.uint8), axis=1) for b in binary], 1)
-
-    def unpack(self, dense, bits):
-        if not self.has_bits:
-            return dense
-        obs = np.empty((len(dense), self.joint_obs_size), dtype=np.float32)
-        for (target, source), binary, packed in zip(self.dense_slices, self.binary_slices, self.bit_slices):
-            obs[:, target] = dense[:, source]
-            obs[:, binary] = np.unpackbits(bits[:, packed], axis=1, count=binary.stop - binary.start)
-        return obs
-
-    def add(self, obs, real_next_obs, actions, rewards, terminations, episode_ended):
-        rows = self.pos + np.arange(self.num_envs)
-        for row in rows[self.has_final_obs[rows]].tolist():
-            del self.final_obs[row]
-        self.has_final_obs[rows] = episode_ended
-        self.dense[rows], self.bits[rows] = self.pack(obs)
-        self.actions[rows], self.rewards[rows], self.terminations[rows] = actions, rewards, terminations
-        for k in np.flatnonzero(episode_ended):  # the next row holds the next episode's first observation
-            self.final_obs[int(rows[k])] = self.pack(real_next_obs[k : k + 1])
-        self.latest_next_obs[:] = real_next_obs
-        self.pos = (self.pos + self.num_envs) % self.capacity
-        self.size = min(self.size + self.num_envs, self.capacity)
-
-    def sample(self, batch_size: int, rng: np.random.Generator):
-        rows = rng.integers(0, self.size, size=batch_size)
-        obs = self.unpack(self.dense[rows], self.bits[rows])
-        next_rows = (rows + self.num_envs) % self.capacity
-        next_obs = self.unpack(self.dense[next_rows], self.bits[next_rows])
-        newest_start = (self.pos - self.num_envs) % self.capacity
-        newest = (rows >= newest_start) & (rows < newest_start + self.num_envs)
-        next_obs[newest] = self.latest_next_obs[rows[newest] % self.num_envs]
-        ended = np.flatnonzero(self.has_final_obs[rows])
-        if len(ended):
-            finals = [self.final_obs[row] for row in rows[ended].tolist()]
-            next_obs[ended] = self.unpack(np.concatenate([d for d, _ in finals]), np.concatenate([b for _, b in finals]))
-        as_tensor = lambda array: torch.as_tensor(array, device=self.device)
-        # rewards and terminations agent-first, (n_agents, B), like the critics' outputs
-        return (as_tensor(obs), as_tensor(next_obs), as_tensor(self.actions[rows]),
-                as_tensor(self.rewards[rows]).T, as_tensor(self.terminations[rows]).T)
-
 
 def joint_actions_of(actors, obs, obs_slices):
     """Every agent's actor on its own slice of the joint observation, concatenated: (B, joint_action)."""
@@ -335,13 +214,9 @@ def joint_actions_of(actors, obs, obs_slices):
 
 
 def candidate_actions(target_actions, action_slices, num_candidates: int, noise: float, noise_clip: float):
-    """Each agent's own candidate actions: a list, agent i's (K, B, action_i), candidate-major.
-
-    Agent i's candidates are K resamplings of its target action, clip(pi'_i(o'_i) + clip(N(0, sigma^2),
-    -c, c), -1, 1), while every other agent keeps its target action (SD3's sampling, restricted to
-    one agent as in the paper's Eq. 20): the set A'_i. Only agent i's part is stored; the other
-    agents' target actions enter once per state in `Critics.candidates_forward`.
-    """
+    """Agent i's candidates A'_i, (K, B, action_i) candidate-major: K resamplings of its target action,
+    clip(pi'_i(o'_i) + clip(N(0, sigma^2), -c, c), -1, 1); every other agent keeps its target action (SD3's
+    sampling for one agent, as in the paper's Eq. 20), so only agent i's part is stored."""
     batch_size, own_candidates = target_actions.shape[0], []
     for s in action_slices:
         # drawn (B, K, action_i) as before candidate-major storage, so that a seed gives the same candidates
@@ -351,21 +226,26 @@ def candidate_actions(target_actions, action_slices, num_candidates: int, noise:
     return own_candidates
 
 
-def softmax_value(q_values, beta: float):
-    """sum_k softmax(beta * Q)_k * Q_k over the last axis; the max is subtracted first for stability."""
-    weights = torch.softmax(beta * (q_values - q_values.max(-1, keepdim=True).values), dim=-1)
-    return (weights * q_values).sum(-1)
+def candidate_q_values(critics, next_obs, target_actions, own_candidates, action_slices):
+    """Q'_i(s', a) for a in A'_i: (n_agents, B, K). Candidate a is the joint target action with agent i's part
+    replaced by own_candidates[i][k] (K, B, action_i); agent i's critic scores it on each state repeated K times.
+    `mastd3_fast.candidate_q_values` computes the same values several times faster (tests/test_mastd3_speed.py)."""
+    n_agents, (k, batch_size, _) = len(action_slices), own_candidates[0].shape
+    joint = target_actions.repeat(n_agents, k, 1)  # (n_agents, K * B, joint_action), candidate-major
+    for i, s in enumerate(action_slices):
+        joint[i, :, s] = own_candidates[i].reshape(k * batch_size, -1)
+    q_values = critics.heads(critics.encode(next_obs).repeat(k, 1), joint)  # each state encoded once
+    return q_values.view(n_agents, k, batch_size).transpose(1, 2)
 
 
 def mastd3_target(rewards, terminations, candidate_q1, candidate_q2, gamma: float, beta: float):
-    """y_i = r_i + gamma * softmax_beta(max_j Q'_{i,j}(s', a) for a in A'_i).
+    """y_i = r_i + gamma * sum_a softmax(beta * Q_hat)(a) * Q_hat(a), Q_hat(a) = max_j Q'_{i,j}(s', a) for a in A'_i.
 
-    candidate_q1/2: (n_agents, B, K), agent i's twin target critics on its K candidates;
-    rewards, terminations: (n_agents, B). The max (not min) of the twins offsets the softmax's
-    underestimation (the paper's choice).
-    """
+    candidate_q1/2 (n_agents, B, K), the others (n_agents, B). The max (not min) of the twins offsets the
+    softmax's underestimation (the paper's choice); the max Q_hat is subtracted first for stability."""
     q_hat = torch.max(candidate_q1, candidate_q2)
-    return rewards + gamma * (1.0 - terminations) * softmax_value(q_hat, beta)
+    weights = torch.softmax(beta * (q_hat - q_hat.max(-1, keepdim=True).values), dim=-1)
+    return rewards + gamma * (1.0 - terminations) * (weights * q_hat).sum(-1)
 
 
 def clip_grad_norm_per_agent(critics: Critics, max_norm: float):
@@ -407,10 +287,9 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
         next_actions = joint_actions_of(nets.target_actors, next_obs, obs_slices)
         candidates = candidate_actions(next_actions, action_slices, args.num_candidates, args.policy_noise,
                                        args.noise_clip)
-        candidate_q1 = nets.qf1_target.candidates_forward(nets.qf1_target.encode(next_obs), next_actions, candidates,
-                                                          action_slices)
-        candidate_q2 = nets.qf2_target.candidates_forward(nets.qf2_target.encode(next_obs), next_actions, candidates,
-                                                          action_slices)
+        candidate_q = mastd3_fast.candidate_q_values if args.fast_target else candidate_q_values
+        candidate_q1 = candidate_q(nets.qf1_target, next_obs, next_actions, candidates, action_slices)
+        candidate_q2 = candidate_q(nets.qf2_target, next_obs, next_actions, candidates, action_slices)
         target = mastd3_target(rewards, terminations, candidate_q1, candidate_q2, args.gamma, args.beta)
 
     actions_all = actions.expand(n_agents, -1, -1)
@@ -449,12 +328,6 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
         soft_update(nets.qf2, nets.qf2_target, args.tau)
         metrics["actor_loss"] = actor_loss.detach()
     return metrics
-
-
-def slices_of(sizes):
-    """Consecutive slices for blocks of the given sizes: [3, 11] -> [slice(0, 3), slice(3, 14)]."""
-    ends = np.cumsum(sizes)
-    return [slice(int(end - size), int(end)) for size, end in zip(sizes, ends)]
 
 
 def check_args(args: Args):
