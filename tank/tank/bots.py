@@ -12,7 +12,7 @@ from operator import itemgetter
 
 import numpy as np
 
-from .game import COL_STEP, DOWN, LEFT, RIGHT, ROW_STEP, UP, Game, Tank
+from .game import COL_STEP, DOWN, LEFT, RIGHT, ROW_STEP, UP, Game, Tank, checked_seed
 from .scenario import BRICK
 
 DIFFICULTIES = ("easy", "hard")
@@ -28,7 +28,7 @@ class ScriptedBot:
         if difficulty not in DIFFICULTIES:
             raise ValueError(f"unknown bot difficulty {difficulty!r} (known: {', '.join(DIFFICULTIES)})")
         self.difficulty = difficulty
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(checked_seed(seed, "ScriptedBot(seed=...)"))
         self._heading: dict[int, int] = {}
 
     def act(self, game: Game, tank_index: int) -> np.ndarray:

@@ -55,7 +55,11 @@ def run_episode(
     recorder = None
     if record:
         teams = {tank.agent: TEAM_NAMES[tank.team] for tank in game.tanks}
-        recorder = EpisodeRecorder(env.possible_agents, [teams[a] for a in env.possible_agents], metadata)
+        space = env.observation_space(env.possible_agents[0])
+        bounds = {"observation_bounds": [float(space.low.min()), float(space.high.max())],
+                  "state_bounds": [float(env.state_space.low.min()), float(env.state_space.high.max())]}
+        recorder = EpisodeRecorder(env.possible_agents, [teams[a] for a in env.possible_agents],
+                                   {**bounds, **dict(metadata or {})})
         recorder.reset(observations, state=env.state() if record_state else None)
     returns = dict.fromkeys(env.possible_agents, 0.0)
     completed = True

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scenario import BRICK, EMPTY, STONE, TEAM_NAMES, Scenario, points_problem
+from .scenario import BRICK, EMPTY, STONE, TEAM_NAMES, Scenario
 
 UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
 ROW_STEP = (-1, 0, 1, 0)  # per facing
@@ -121,9 +121,6 @@ class Game:
     team_names = TEAM_NAMES
 
     def __init__(self, scenario: Scenario, pad: int = 12):
-        problem = points_problem(scenario.rules.active_points, len(scenario.point_candidates))
-        if problem:  # load_scenario refuses such a workbook; this catches a Scenario built in code
-            raise ValueError(f"scenario {scenario.name!r}: {problem}")
         self.scenario = scenario
         self.rules = scenario.rules
         self.height, self.width = scenario.height, scenario.width
@@ -381,7 +378,7 @@ class Game:
         candidates = self.scenario.point_candidates
         others = [q for q in candidates if q != here and q not in self.points]
         free = [q for q in others if self.tank_at[q[0]][q[1]] < 0]
-        pool = free or others  # never empty: there are more candidates than points (points_problem)
+        pool = free or others  # never empty: a Scenario has more candidates than points (points_problem)
         self.points[self.points.index(here)] = pool[int(self.rng.integers(len(pool)))]
 
     def _fly_bullets(self, fired: list[Bullet]) -> None:

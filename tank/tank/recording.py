@@ -13,10 +13,13 @@ fixed-shape arrays, one row per agent in the fixed order ``metadata["agents"]``:
                                         final observation of the step an agent left the game)
     states        (T+1, *state_shape)   optional: env.state() at each time
     metadata      ()           str      JSON: format, format_version, tank_version, task,
-                                        scenario, seed, agents, teams, plus caller's fields
+                                        scenario, seed, agents, teams, observation_bounds and
+                                        state_bounds ([low, high] of the spaces), plus caller's fields
 
 Slots with no data (an agent that has left the game) are NaN in float arrays, 0 in
-integer arrays and False in the boolean ones. `load_episode(path)` reads a record back.
+integer arrays and False in the boolean ones. `load_episode(path)` reads a record back and
+checks its values against the spaces (actions in [-1, 1], observations and states within their
+recorded bounds, data finite, an agent that left never back).
 """
 
 from __future__ import annotations
@@ -138,6 +141,41 @@ class Episode:
                 raise EpisodeFormatError(f"{where}: array {name!r} has dtype {dtype}, expected bool")
         if self.states is not None and self.states.shape[:1] != (t + 1,):
             raise EpisodeFormatError(f"{where}: array 'states' has shape {self.states.shape}, expected ({t + 1}, ...)")
+        agents, teams = self.metadata["agents"], self.metadata["teams"]
+        if not all(isinstance(x, str) for x in [*agents, *teams]) or len(set(agents)) != n:
+            raise EpisodeFormatError(f"{where}: metadata agents and teams must be distinct names, got {agents}, {teams}")
+        self._validate_values(where)
+
+    def _validate_values(self, where: str) -> None:
+        """The values against the spaces they come from: actions in the action space [-1, 1] and
+        observations (and states) in the observation space [-1, 1] where there is data, finite
+        rewards where an agent acted, and an agent that left never back."""
+        for name in ("observations", "actions", "rewards", *(("states",) if self.states is not None else ())):
+            dtype = getattr(self, name).dtype
+            if dtype.kind not in "fiu":
+                raise EpisodeFormatError(f"{where}: array {name!r} has dtype {dtype}, expected numbers")
+        acted = self.alive[:-1]
+        if (self.alive[1:] & ~self.alive[:-1]).any():
+            raise EpisodeFormatError(f"{where}: array 'alive': an agent that left the game is back in it")
+        observation_bounds = self.metadata.get("observation_bounds")  # written by run_episode
+        state_bounds = self.metadata.get("state_bounds")
+        checks = (
+            ("actions", self.actions[acted], (-1.0, 1.0)),  # the tank action space
+            ("observations", self.observations[self.observed], observation_bounds),
+            ("rewards", self.rewards[acted], None),
+            ("states", self.states, state_bounds),
+        )
+        for name, values, bounds in checks:
+            if values is None:
+                continue
+            values = np.asarray(values, dtype=np.float64)
+            if not np.isfinite(values).all():
+                raise EpisodeFormatError(f"{where}: array {name!r} holds NaN or infinity where it holds data")
+            if bounds is not None and values.size and not (bounds[0] <= values.min() and values.max() <= bounds[1]):
+                raise EpisodeFormatError(
+                    f"{where}: array {name!r} holds values from {values.min():g} to {values.max():g}, outside its "
+                    f"space [{bounds[0]:g}, {bounds[1]:g}]"
+                )
 
 
 class EpisodeRecorder:
@@ -306,10 +344,14 @@ def save_episode(path: str | os.PathLike[str], episode: Episode) -> Path:
 def load_episode(path: str | os.PathLike[str]) -> Episode:
     """Read a record written by `save_episode` (or ``python -m tank.play --record``)."""
     path = Path(path)
+    if path.is_dir():
+        raise EpisodeFormatError(f"{path}: is a directory, not an episode record (.npz file)")
     if not path.is_file():
         raise FileNotFoundError(f"episode record {path} does not exist")
     try:
-        with np.load(path, allow_pickle=False) as archive:
+        # the file is opened here, so it is closed whatever np.load makes of it (np.load leaves a
+        # file it opened itself open when the archive is broken)
+        with open(path, "rb") as file, np.load(file, allow_pickle=False) as archive:
             if not isinstance(archive, np.lib.npyio.NpzFile):
                 raise EpisodeFormatError(f"{path}: a single .npy array, not a tank episode record (.npz)")
             contents = {name: archive[name] for name in archive.files}

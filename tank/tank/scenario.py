@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ import numpy as np
 EMPTY, BRICK, STONE = 0, 1, 2
 TEAM_NAMES = ("red", "blue")
 MIN_MAP_SIZE = 5
+MAX_MAP_SIZE = 200  # tiles per side: the state and the start map grow with the area
 
 # code -> (meaning, description); codes are matched case-insensitively.
 TILE_CODES: dict[str, str] = {
@@ -45,9 +47,49 @@ _SPAWN_CODES = {"R": 0, "B": 1}
 _BASE_CODES = {"RB": 0, "BB": 1}
 
 
+class ScenarioError(ValueError):
+    """A scenario that cannot be used: the message names the file, sheet and cell of a workbook,
+    or the field of a Scenario, Rules or UnitType made in code."""
+
+
+def _checked(value: Any, kind: type, what: str, minimum: float | None, maximum: float | None, where: str) -> Any:
+    """``value`` as ``kind`` (bool, int or float) within the bounds; raise :class:`ScenarioError`
+    saying ``where`` (a workbook cell, or the class in code) and ``what`` (the rule or column).
+
+    The one check of a rule or unit value, whatever made the scenario: a number (or text that
+    reads as one), finite; a whole number for ``int``; 0 or 1 (or True or False) for a switch;
+    a bool is no number.
+    """
+    is_bool = isinstance(value, (bool, np.bool_))
+    if kind is bool and is_bool:
+        return bool(value)
+    if is_bool or value is None or isinstance(value, str) and not value.strip():
+        raise ScenarioError(f"{where}: {what} must be {'0 or 1' if kind is bool else 'a number'}, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ScenarioError(f"{where}: {what} must be a number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise ScenarioError(f"{where}: {what} must be finite, got {value!r}")
+    if kind is bool:
+        if number not in (0.0, 1.0):
+            raise ScenarioError(f"{where}: {what} must be 0 or 1, got {value!r}")
+        return bool(number)
+    if minimum is not None and number < minimum:
+        raise ScenarioError(f"{where}: {what} must be at least {minimum:g}, got {value!r}")
+    if maximum is not None and number > maximum:
+        raise ScenarioError(f"{where}: {what} must be at most {maximum:g}, got {value!r}")
+    if kind is int:
+        if number != int(number):
+            raise ScenarioError(f"{where}: {what} must be a whole number, got {value!r}")
+        return int(number)
+    return number
+
+
 @dataclass(frozen=True)
 class UnitType:
-    """Attributes of one unit type (the paper's "unit editing")."""
+    """Attributes of one unit type (the paper's "unit editing"), checked where it is made
+    (:data:`UNIT_COLUMNS`: a bad value raises :class:`ScenarioError` naming the field)."""
 
     name: str
     hp: float
@@ -56,14 +98,24 @@ class UnitType:
     bullet_speed: int  # tiles per step
     bullet_damage: float
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ScenarioError(f"UnitType: name must be text, got {self.name!r}")
+        for column, (kind, minimum, maximum, _) in UNIT_COLUMNS.items():
+            value = _checked(getattr(self, column), kind, column, minimum, maximum, f"UnitType {self.name!r}")
+            object.__setattr__(self, column, value)
 
-# column -> (python type, minimum allowed value, description)
-UNIT_COLUMNS: dict[str, tuple[type, float, str]] = {
-    "hp": (float, 1e-9, "hit points; the unit is destroyed when they reach 0"),
-    "move_interval": (int, 1, "steps between one-tile moves (1 = a tile every step); ignored for bases"),
-    "fire_cooldown": (int, 1, "steps between shots (1 = a shot every step); ignored for bases"),
-    "bullet_speed": (int, 1, "tiles a bullet flies per step; ignored for bases"),
-    "bullet_damage": (float, 0.0, "HP a bullet of this tank removes; ignored for bases"),
+
+HP_LIMIT = 1e6  # bounds of hp and bullet_damage: with REWARD_LIMIT, every reward stays finite
+STEP_LIMIT = 1_000_000  # bound of the whole-number columns and of max_steps
+# column -> (python type, minimum, maximum, description)
+UNIT_COLUMNS: dict[str, tuple[type, float, float | None, str]] = {
+    "hp": (float, 1e-9, HP_LIMIT, "hit points; the unit is destroyed when they reach 0"),
+    "move_interval": (int, 1, STEP_LIMIT, "steps between one-tile moves (1 = a tile every step); ignored for bases"),
+    "fire_cooldown": (int, 1, STEP_LIMIT, "steps between shots (1 = a shot every step); ignored for bases"),
+    # no upper bound needed: the game flies a bullet at most the map's longest side per step
+    "bullet_speed": (int, 1, None, "tiles a bullet flies per step; ignored for bases"),
+    "bullet_damage": (float, 0.0, HP_LIMIT, "HP a bullet of this tank removes; ignored for bases"),
 }
 DEFAULT_UNITS: dict[str, UnitType] = {
     "tank": UnitType("tank", hp=3.0, move_interval=1, fire_cooldown=4, bullet_speed=2, bullet_damage=1.0),
@@ -109,11 +161,9 @@ def _rule(default: Any, description: str, minimum: float | None = None, maximum:
 
 
 # Bounds keep every reward and the state finite (a reward is at most REWARD_LIMIT x HP_LIMIT per
-# event) and a step fast (observation slots grow with active_points).
+# event) and a step fast (observation slots grow with active_points, the map with MAX_MAP_SIZE).
 REWARD_LIMIT = 1e6
-HP_LIMIT = 1e6
 MAX_ACTIVE_POINTS = 100
-MAX_EPISODE_STEPS = 1_000_000
 _R = (-REWARD_LIMIT, REWARD_LIMIT)
 
 
@@ -131,7 +181,7 @@ class Rules:
     workbook's messages: a bad value raises :class:`ScenarioError` naming the field.
     """
 
-    max_steps: int = _rule(500, "episode length in steps (truncation)", 1, MAX_EPISODE_STEPS)
+    max_steps: int = _rule(500, "episode length in steps (truncation)", 1, STEP_LIMIT)
     active_points: int = _rule(
         0, "scoring points on the map at once (0 = no points; fewer than the map's P cells)", 0, MAX_ACTIVE_POINTS
     )
@@ -177,15 +227,68 @@ def rules_table() -> str:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario: the map, where units start, unit types and rules."""
+    """A validated scenario: the map, where units start, unit types and rules.
+
+    It checks itself where it is made or replaced (by :func:`load_scenario`, or in code): the
+    workbook's rules with the workbook's messages, naming the field (``spawns[0][1]``) where
+    the workbook names the cell. A bad one raises :class:`ScenarioError`.
+    """
 
     name: str
-    terrain: np.ndarray  # int8 (height, width): EMPTY, BRICK, STONE
+    terrain: np.ndarray  # int8 (height, width): EMPTY, BRICK, STONE; read-only
     spawns: tuple[tuple[tuple[int, int], ...], ...]  # per team: tank start tiles in reading order
     bases: tuple[tuple[int, int] | None, ...]  # per team: base tile or None
     point_candidates: tuple[tuple[int, int], ...]
     units: dict[str, UnitType]  # "red_tank", "blue_tank", "red_base", "blue_base"
     rules: Rules
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ScenarioError(f"Scenario: name must be text, got {self.name!r}")
+        where = f"Scenario {self.name!r}"
+        terrain = _checked_terrain(self.terrain, where)
+        height, width = terrain.shape
+        taken: dict[tuple[int, int], str] = {}  # tile -> the field that put something there
+
+        def tile(value: Any, field: str) -> tuple[int, int]:
+            try:
+                r, c = value
+            except (TypeError, ValueError):
+                raise ScenarioError(f"{where}: {field} must be a (row, column) pair, got {value!r}") from None
+            if not all(isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_)) for x in (r, c)):
+                raise ScenarioError(f"{where}: {field} must be a pair of whole numbers, got {value!r}")
+            if not (0 <= r < height and 0 <= c < width):
+                raise ScenarioError(f"{where}: {field} {value!r} is off the {height}x{width} map")
+            if terrain[r, c] != EMPTY:
+                kind = "brick" if terrain[r, c] == BRICK else "stone"
+                raise ScenarioError(f"{where}: {field} {value!r} is on a {kind} tile; units and points need an empty tile")
+            if (r, c) in taken:
+                raise ScenarioError(f"{where}: {field} {value!r} is the tile of {taken[(r, c)]}; one thing per tile")
+            taken[(int(r), int(c))] = field
+            return int(r), int(c)
+
+        spawns, bases = _per_team(self.spawns, "spawns", where), _per_team(self.bases, "bases", where)
+        spawns = tuple(tuple(tile(t, f"spawns[{team}][{k}]") for k, t in enumerate(_sequence(s, f"spawns[{team}]", where)))
+                       for team, s in enumerate(spawns))
+        bases = tuple(None if b is None else tile(b, f"bases[{team}]") for team, b in enumerate(bases))
+        points = tuple(tile(t, f"point_candidates[{k}]")
+                       for k, t in enumerate(_sequence(self.point_candidates, "point_candidates", where)))
+        problem = _teams_problem(spawns, bases)
+        if problem:
+            raise ScenarioError(f"{where}: {problem}")
+        if not isinstance(self.units, dict) or set(self.units) != set(_TEAM_UNITS):
+            raise ScenarioError(f"{where}: units must be a dict with the keys {list(_TEAM_UNITS)}, got "
+                                f"{list(self.units) if isinstance(self.units, dict) else self.units!r}")
+        for key, unit in self.units.items():
+            if not isinstance(unit, UnitType):
+                raise ScenarioError(f"{where}: units[{key!r}] must be a tank.scenario.UnitType, got {unit!r}")
+        if not isinstance(self.rules, Rules):
+            raise ScenarioError(f"{where}: rules must be a tank.scenario.Rules, got {type(self.rules).__name__}")
+        problem = points_problem(self.rules.active_points, len(points))
+        if problem:
+            raise ScenarioError(f"{where}: rules.{problem}")
+        for name, value in (("terrain", terrain), ("spawns", spawns), ("bases", bases), ("point_candidates", points)):
+            object.__setattr__(self, name, value)
 
     @property
     def height(self) -> int:
@@ -202,12 +305,119 @@ class Scenario:
         return self.units[f"{TEAM_NAMES[team]}_base"]
 
     def replace_rules(self, **changes: Any) -> Scenario:
-        """A copy with some rules changed (e.g. ``max_steps``)."""
+        """A copy with some rules changed (e.g. ``max_steps``), checked as any Scenario is."""
+        for key in changes:
+            if key not in RULES:
+                raise ScenarioError(f"replace_rules: unknown rule {key!r}{near_miss(key, RULES)} (known: {', '.join(RULES)})")
         return dataclasses.replace(self, rules=dataclasses.replace(self.rules, **changes))
 
 
-class ScenarioError(ValueError):
-    """A workbook that cannot be loaded; the message names the file, sheet and cell."""
+_TEAM_UNITS = tuple(f"{team}_{kind}" for team in TEAM_NAMES for kind in ("tank", "base"))
+
+
+def _checked_terrain(terrain: Any, where: str) -> np.ndarray:
+    """``terrain`` as a read-only int8 (height, width) copy of EMPTY, BRICK and STONE codes."""
+    array = np.asarray(terrain)
+    if array.ndim != 2 or array.dtype.kind not in "iu":
+        raise ScenarioError(f"{where}: terrain must be a 2-D array of whole numbers, got {array.dtype}{array.shape}")
+    problem = _map_size_problem(*array.shape)
+    if problem:
+        raise ScenarioError(f"{where}: terrain: {problem}")
+    bad = ~np.isin(array, (EMPTY, BRICK, STONE))
+    if bad.any():
+        r, c = (int(x) for x in np.argwhere(bad)[0])
+        raise ScenarioError(f"{where}: terrain[{r}, {c}] is {array[r, c]}; tiles are {EMPTY} (empty), "
+                            f"{BRICK} (brick) or {STONE} (stone)")
+    array = array.astype(np.int8)  # a copy: a later edit of the caller's array cannot bypass the checks
+    array.setflags(write=False)
+    return array
+
+
+def _per_team(value: Any, field: str, where: str) -> tuple:
+    value = _sequence(value, field, where)
+    if len(value) != len(TEAM_NAMES):
+        raise ScenarioError(f"{where}: {field} must have one entry per team {TEAM_NAMES}, got {len(value)}")
+    return value
+
+
+def _sequence(value: Any, field: str, where: str) -> tuple:
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__"):
+        raise ScenarioError(f"{where}: {field} must be a tuple or list, got {value!r}")
+    return tuple(value)
+
+
+def _map_size_problem(height: int, width: int) -> str | None:
+    if height < MIN_MAP_SIZE or width < MIN_MAP_SIZE:
+        return f"map is {height}x{width} tiles, the minimum is {MIN_MAP_SIZE}x{MIN_MAP_SIZE}"
+    if height > MAX_MAP_SIZE or width > MAX_MAP_SIZE:
+        return f"map is {height}x{width} tiles, the maximum is {MAX_MAP_SIZE}x{MAX_MAP_SIZE}"
+    return None
+
+
+def _teams_problem(spawns: tuple, bases: tuple) -> str | None:
+    """Why these spawns and bases make no game (the same words for a workbook and for code)."""
+    if not spawns[0]:
+        return "no red tank spawn (code 'R'); red needs at least one tank"
+    for team in (0, 1):
+        if bases[team] is not None and not spawns[team]:
+            return f"{TEAM_NAMES[team]} base but no {TEAM_NAMES[team]} tank spawn (code '{'RB'[team]}')"
+    return None
+
+
+def _describe(character: str) -> str:
+    """``'x'``, or for a character that is not plain ASCII ``'Ｒ' (U+FF32 FULLWIDTH LATIN CAPITAL LETTER R)``."""
+    if character.isascii() and character.isprintable():
+        return repr(character)
+    return f"{character!r} (U+{ord(character):04X} {unicodedata.name(character, 'unnamed')})"
+
+
+def _looks_like(given: str, wanted: str) -> bool:
+    """Whether one character passes for another: the same letter in another case or width
+    (fullwidth Ｒ), or a letter of another script that is drawn alike (Cyrillic Р, В, Ѕ)."""
+    return unicodedata.normalize("NFKC", given).upper() == wanted.upper() or _LOOKALIKES.get(given) == wanted.upper()
+
+
+# Cyrillic and Greek capitals drawn like the Latin letters of the tile codes
+_LOOKALIKES = {"\u0420": "P", "\u03a1": "P", "\u0412": "B", "\u0392": "B", "\u0405": "S", "\u0417": "S",
+               "\u051c": "W", "\u0440": "P", "\u0455": "S", "\u0432": "B", "\u00b7": "."}
+
+
+def near_miss(given: str, known) -> str:
+    """``"; it looks like 'x' but ..."`` naming the one character by which ``given`` differs
+    from a ``known`` name (another character, an extra one, a missing one), or "" if none is that close.
+
+    One-character names (tile codes) count as near only for a look-alike character: any other
+    single character differs from every code by one character.
+    """
+    # a look-alike character first ('ВB' is 'BB'), then an extra or missing one ('R\u200b' is 'R'), then any other
+    swaps = []
+    for name in known:
+        if len(name) == len(given):
+            diffs = [i for i, (a, b) in enumerate(zip(given, name)) if a != b]
+            if len(diffs) == 1:
+                i = diffs[0]
+                alike = _looks_like(given[i], name[i])
+                if alike or len(name) > 1:
+                    swaps.append((not alike, name, i))
+    swaps.sort(key=lambda swap: swap[0])
+
+    def swapped(name: str, i: int) -> str:
+        return f"; it looks like {name!r} but character {i + 1} is {_describe(given[i])}, not {_describe(name[i])}"
+
+    if swaps and not swaps[0][0]:  # a look-alike character
+        return swapped(*swaps[0][1:])
+    for name in known:
+        if len(given) == len(name) + 1:
+            for i in range(len(given)):
+                if given[:i] + given[i + 1:] == name:
+                    return f"; it looks like {name!r} with an extra character {i + 1}, {_describe(given[i])}"
+        elif len(given) + 1 == len(name) and len(given) > 1:
+            for i in range(len(name)):
+                if name[:i] + name[i + 1:] == given:
+                    return f"; it looks like {name!r} without its character {i + 1}, {_describe(name[i])}"
+    if swaps:  # any other character
+        return swapped(*swaps[0][1:])
+    return ""
 
 
 def _cell_name(row: int, col: int) -> str:
@@ -222,6 +432,15 @@ def _where(path: str, sheet: str, row: int | None = None, col: int | None = None
 
 
 READ_SHEETS = ("map", "units", "rules")
+
+
+def _sheet_hint(found: list[str], wanted: str) -> str:
+    """``"; sheet 'Units' looks like 'units' but ..."`` for a found sheet one character off ``wanted``."""
+    for title in found:
+        hint = near_miss(title, (wanted,))
+        if hint:
+            return f"; sheet {title!r}{hint[len('; it'):]}"  # "; sheet 'Units' looks like 'units' but ..."
+    return ""
 
 
 def _refuse_formulas_without_values(path: Path, workbook) -> None:
@@ -273,6 +492,8 @@ def load_scenario(path: str | Path) -> Scenario:
     import openpyxl
 
     path = Path(path)
+    if path.is_dir():
+        raise ScenarioError(f"{path}: is a directory, not a scenario workbook (.xlsx file)")
     if not path.is_file():
         raise ScenarioError(f"{path}: no such scenario file")
     try:
@@ -282,7 +503,7 @@ def load_scenario(path: str | Path) -> Scenario:
     name = str(path)
     for sheet in READ_SHEETS:
         if sheet not in workbook.sheetnames:
-            raise ScenarioError(f"{name}: missing sheet '{sheet}' (found {workbook.sheetnames})")
+            raise ScenarioError(f"{name}: missing sheet '{sheet}' (found {workbook.sheetnames}){_sheet_hint(workbook.sheetnames, sheet)}")
     _refuse_formulas_without_values(path, workbook)
     terrain, spawns, bases, points = _read_map(workbook["map"], name)
     units = _read_units(workbook["units"], name, bases)
@@ -292,10 +513,9 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def _read_map(sheet, path: str):
     height, width = _used_range(sheet)
-    if height < MIN_MAP_SIZE or width < MIN_MAP_SIZE:
-        raise ScenarioError(
-            f"{_where(path, 'map')}: map is {height}x{width} tiles, the minimum is {MIN_MAP_SIZE}x{MIN_MAP_SIZE}"
-        )
+    problem = _map_size_problem(height, width)
+    if problem:
+        raise ScenarioError(f"{_where(path, 'map')}: {problem}")
     terrain = np.zeros((height, width), dtype=np.int8)
     spawns: list[list[tuple[int, int]]] = [[], []]
     bases: list[tuple[int, int] | None] = [None, None]
@@ -322,52 +542,15 @@ def _read_map(sheet, path: str):
                 base_cells[team] = _cell_name(r + 1, c + 1)
             else:
                 raise ScenarioError(
-                    f"{_where(path, 'map', r + 1, c + 1)}: unknown tile code {value!r} "
+                    f"{_where(path, 'map', r + 1, c + 1)}: unknown tile code {value!r}{near_miss(code, TILE_CODES)} "
                     f"(known: {', '.join(TILE_CODES)}; blank = empty)"
                 )
-    if not spawns[0]:
-        raise ScenarioError(f"{_where(path, 'map')}: no red tank spawn (code 'R'); red needs at least one tank")
-    for team in (0, 1):
-        if bases[team] is not None and not spawns[team]:
-            raise ScenarioError(
-                f"{_where(path, 'map')} cell {base_cells[team]}: {TEAM_NAMES[team]} base but no "
-                f"{TEAM_NAMES[team]} tank spawn (code '{'RB'[team]}')"
-            )
+    problem = _teams_problem(spawns, bases)
+    if problem:
+        team = next((t for t in (0, 1) if bases[t] is not None and not spawns[t]), None) if spawns[0] else None
+        cell = "" if team is None else f" cell {base_cells[team]}"
+        raise ScenarioError(f"{_where(path, 'map')}{cell}: {problem}")
     return terrain, tuple(tuple(s) for s in spawns), tuple(bases), tuple(points)
-
-
-def _checked(value: Any, kind: type, what: str, minimum: float | None, maximum: float | None, where: str) -> Any:
-    """``value`` as ``kind`` (bool, int or float) within the bounds; raise :class:`ScenarioError`
-    saying ``where`` (a workbook cell, or the class in code) and ``what`` (the rule or column).
-
-    The one check of a rule or unit value, whatever made the scenario: a number (or text that
-    reads as one), finite; a whole number for ``int``; 0 or 1 (or True or False) for a switch;
-    a bool is no number.
-    """
-    is_bool = isinstance(value, (bool, np.bool_))
-    if kind is bool and is_bool:
-        return bool(value)
-    if is_bool or value is None or isinstance(value, str) and not value.strip():
-        raise ScenarioError(f"{where}: {what} must be {'0 or 1' if kind is bool else 'a number'}, got {value!r}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ScenarioError(f"{where}: {what} must be a number, got {value!r}") from None
-    if not math.isfinite(number):
-        raise ScenarioError(f"{where}: {what} must be finite, got {value!r}")
-    if kind is bool:
-        if number not in (0.0, 1.0):
-            raise ScenarioError(f"{where}: {what} must be 0 or 1, got {value!r}")
-        return bool(number)
-    if minimum is not None and number < minimum:
-        raise ScenarioError(f"{where}: {what} must be at least {minimum:g}, got {value!r}")
-    if maximum is not None and number > maximum:
-        raise ScenarioError(f"{where}: {what} must be at most {maximum:g}, got {value!r}")
-    if kind is int:
-        if number != int(number):
-            raise ScenarioError(f"{where}: {what} must be a whole number, got {value!r}")
-        return int(number)
-    return number
 
 
 def _header(sheet, path: str, required: tuple[str, ...]) -> dict[str, int]:
@@ -404,7 +587,8 @@ def _keyed_rows(sheet, path: str, header: dict[str, int], key_column: str, known
         key = str(key).strip().lower()
         if key not in known:
             raise ScenarioError(
-                f"{_where(path, sheet.title, r, c)}: unknown {what} {key!r} (known: {', '.join(known)})"
+                f"{_where(path, sheet.title, r, c)}: unknown {what} {key!r}{near_miss(key, known)} "
+                f"(known: {', '.join(known)})"
             )
         if key in seen:
             raise ScenarioError(f"{_where(path, sheet.title, r, c)}: {what} {key!r} listed twice")
@@ -417,10 +601,10 @@ def _read_units(sheet, path: str, bases) -> dict[str, UnitType]:
     found: dict[str, UnitType] = {}
     for r, unit, row in _keyed_rows(sheet, path, header, "unit", _UNIT_ROWS, "unit type"):
         values = {}
-        for column, (kind, minimum, _) in UNIT_COLUMNS.items():
+        for column, (kind, minimum, maximum, _) in UNIT_COLUMNS.items():
             c = header[column]
             value = row[c - 1] if len(row) >= c else None
-            values[column] = _checked(value, kind, f"{unit} {column}", minimum, None, _where(path, "units", r, c))
+            values[column] = _checked(value, kind, f"{unit} {column}", minimum, maximum, _where(path, "units", r, c))
         found[unit] = UnitType(unit, **values)
     if "tank" not in found:
         raise ScenarioError(f"{_where(path, 'units')}: no row for unit type 'tank'")
@@ -516,7 +700,7 @@ def write_scenario(
         legend.append([code, meaning])
     legend.append([])
     legend.append(["unit column", "meaning"])
-    for column, (_, _, description) in UNIT_COLUMNS.items():
+    for column, (*_, description) in UNIT_COLUMNS.items():
         legend.append([column, description])
     for sheet_ in (unit_sheet, rule_sheet, legend):
         for cell in sheet_[1]:
