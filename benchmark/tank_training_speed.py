@@ -1,11 +1,20 @@
 """Tank training cost: one update per script at batch 512, and where a run's time goes.
 
-    python benchmark/tank_training_speed.py                 # update ms, 1 and 2 threads, every script
+    python benchmark/tank_training_speed.py                 # update ms, GFLOP and the matmul-rate ratio, 2 threads
+    python benchmark/tank_training_speed.py --reference /tmp/old --threads 2 --repeats 7
+                                                            # the same beside another checkout's scripts
+    python benchmark/tank_training_speed.py --env simple_spread --threads 1 --reference /tmp/old   # MPE shapes
     python benchmark/tank_training_speed.py --profile       # + the split of a 20,000-step MATD3 run
 
 1. Update time: each script's ``update`` on one batch of 512 tank_scoring transitions (the
-   paper's network, 3 tanks), interleaved over the scripts and thread counts in this process,
-   so the ratios share the machine's noise. Median of ``--repeats`` x 10 updates.
+   paper's network, 3 tanks; ``--env simple_spread``: batch 1024 of MPE's 3 agents), interleaved
+   over the scripts, the thread counts, the reference checkout's scripts (``--reference``, e.g.
+   ``mkdir /tmp/old && git archive main | tar -x -C /tmp/old``) and a 2048 x 2048 float32 matmul,
+   in this process, so the ratios share the machine's noise. Median of ``--repeats`` x 10 updates.
+   GFLOP per update: torch's ``FlopCounterMode`` over the two kinds of update (critics only, and
+   critics + actors; the policy delay alternates them), averaged. ``/ matmul``: the update's
+   GFLOP/s over the matmul's, counted in the reference's FLOPs where there is a reference (fewer
+   FLOPs for the same math count in the new code's favour), else in its own.
 2. ``--profile``: ``cProfile`` of ``matd3.py --env tank_scoring --total-timesteps 20000`` (warm-up
    5,000 steps, evaluations every 5,000) with the defaults, split into the env (``VecEnv.step``),
    the updates (``update``), the replay buffer (``add`` + ``sample``), the evaluations (``rollout``)
@@ -19,6 +28,8 @@ import argparse
 import copy
 import dataclasses
 import importlib
+import importlib.util
+import os
 import pstats
 import subprocess
 import sys
@@ -28,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.utils.flop_counter import FlopCounterMode
 
 from cleanrl_marl.envs import TANK_TRAIN_DEFAULTS, make_env
 
@@ -35,9 +47,19 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3", "mathd3"]
 
 
-def build_learner(script, envs):
-    """The script's networks for tank_scoring, the way its main block builds them."""
-    args = script.Args(**TANK_TRAIN_DEFAULTS)
+def load_script(name: str, reference: Path | None = None):
+    """This checkout's script, or the one of another checkout (its own file, this checkout's env layer)."""
+    if reference is None:
+        return importlib.import_module(f"cleanrl_marl.{name}")
+    spec = importlib.util.spec_from_file_location(f"reference_{name}", reference / "cleanrl_marl" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def build_learner(script, envs, env_id: str = "tank_scoring"):
+    """The script's networks for `env_id`, the way its main block builds them."""
+    args = script.Args(**TANK_TRAIN_DEFAULTS) if env_id.startswith("tank") else script.Args()
     n, layouts, joint_action = envs.num_agents, envs.observation_layouts, sum(envs.action_sizes)
     actors = [script.Actor(envs.observation_sizes[j], envs.action_sizes[j], args.hidden_dim, layouts[j],
                            args.encoder_width) for j in range(n)]
@@ -54,33 +76,144 @@ def build_learner(script, envs):
     return args, nets
 
 
-def time_updates(repeats: int) -> None:
-    envs = make_env("tank_scoring", 8)
+def sample_batch(envs, batch_size: int, tank: bool):
+    """A batch shaped like the buffer's: tank observations binary (10% ones), MPE ones Gaussian."""
     generator = torch.Generator().manual_seed(0)
-    joint_obs = sum(envs.observation_sizes)
-    batch = ((torch.rand(512, joint_obs, generator=generator) < 0.1).float(),
-             (torch.rand(512, joint_obs, generator=generator) < 0.1).float(),
-             torch.rand(512, 9, generator=generator) * 2 - 1, torch.randn(3, 512) * 0.1, torch.zeros(3, 512))
-    learners = {name: (importlib.import_module(f"cleanrl_marl.{name}"),) for name in SCRIPTS}
-    learners = {name: (script, *build_learner(script, envs)) for name, (script,) in learners.items()}
-    times: dict[tuple[str, int], list[float]] = {}
+    joint_obs, joint_action, n = sum(envs.observation_sizes), sum(envs.action_sizes), envs.num_agents
+    draw = (lambda: (torch.rand(batch_size, joint_obs, generator=generator) < 0.1).float()) if tank else (
+        lambda: torch.randn(batch_size, joint_obs, generator=generator))
+    return (draw(), draw(), torch.rand(batch_size, joint_action, generator=generator) * 2 - 1,
+            torch.randn(n, batch_size, generator=generator) * 0.1, torch.zeros(n, batch_size))
+
+
+def update_gflop(script, args, nets, batch, slices) -> float:
+    """GFLOP of one update, averaged over a critics-only and a critics + actors update (policy delay 2)."""
+    total = 0.0
+    for index in (0, 1):
+        counter = FlopCounterMode(display=False)
+        with counter:
+            script.update(batch, nets, *slices, args, index)
+        total += counter.get_total_flops() / 1e9
+    return total / 2
+
+
+def matmul_seconds(size: int = 2048) -> float:
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    a @ b
+    start = time.perf_counter()
+    for _ in range(3):
+        a @ b
+    return (time.perf_counter() - start) / 3
+
+
+def time_updates(repeats: int, threads_options=(2,), reference: Path | None = None, scripts=SCRIPTS,
+                 env_id: str = "tank_scoring") -> None:
+    tank = env_id.startswith("tank")
+    batch_size = 512 if tank else 1024
+    envs = make_env(env_id, 8)
+    batch = sample_batch(envs, batch_size, tank)
+    trees = {"new": None} if reference is None else {"reference": reference, "new": None}
+    learners = {}
+    for tree, path in trees.items():
+        for name in scripts:
+            torch.manual_seed(0)
+            script = load_script(name, path)
+            args, nets = build_learner(script, envs, env_id)
+            slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
+            learners[(tree, name)] = (script, args, nets, slices)
+    gflop = {key: update_gflop(script, args, nets, batch, slices)
+             for key, (script, args, nets, slices) in learners.items()}
+    times: dict[tuple, list[float]] = {}
     for _ in range(repeats):
-        for threads in (1, 2):
+        for threads in threads_options:
             torch.set_num_threads(threads)
-            for name, (script, args, nets) in learners.items():
-                slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
+            times.setdefault(("matmul", threads), []).append(matmul_seconds())
+            for key, (script, args, nets, slices) in learners.items():
                 script.update(batch, nets, *slices, args, 0)  # warm
                 start = time.perf_counter()
                 for k in range(10):
                     script.update(batch, nets, *slices, args, k)
-                times.setdefault((name, threads), []).append((time.perf_counter() - start) / 10)
-    print("\n## One update of the 3 tanks' actors and critics, batch 512, tank_scoring\n")
-    print("| script | 1 thread ms | 2 threads ms | / MATD3 (2 threads) |")
-    print("|---|---|---|---|")
-    base = np.median(times[("matd3", 2)])
-    for name in SCRIPTS:
-        one, two = np.median(times[(name, 1)]) * 1e3, np.median(times[(name, 2)]) * 1e3
-        print(f"| {name} | {one:.0f} | {two:.0f} | {two / 1e3 / base:.2f} |")
+                times.setdefault((*key, threads), []).append((time.perf_counter() - start) / 10)
+    load = os.getloadavg()
+    print(f"\n## One update of all {envs.num_agents} agents' actors and critics, batch {batch_size}, {env_id}\n")
+    print(f"torch {torch.__version__}; load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end; "
+          f"median of {repeats} x 10 updates, interleaved\n")
+    reference_columns = " reference GFLOP | reference ms | reference / matmul | speed-up |" if reference else ""
+    print(f"| script | threads | GFLOP | ms | GFLOP/s | / matmul |{reference_columns}")
+    print("|---|---|---|---|---|---|" + ("---|---|---|---|" if reference else ""))
+    for threads in threads_options:
+        matmul_rate = 2 * 2048**3 / np.median(times[("matmul", threads)]) / 1e9
+        for name in scripts:
+            seconds = np.median(times[("new", name, threads)])
+            counted = gflop[("reference", name)] if reference else gflop[("new", name)]
+            row = (f"| {name} | {threads} | {gflop[('new', name)]:.2f} | {seconds * 1e3:.1f} | "
+                   f"{counted / seconds:.0f} | {counted / seconds / matmul_rate:.2f} |")
+            if reference:
+                old = np.median(times[("reference", name, threads)])
+                row += (f" {gflop[('reference', name)]:.2f} | {old * 1e3:.1f} | "
+                        f"{counted / old / matmul_rate:.2f} | {old / seconds:.2f} |")
+            print(row)
+        print(f"| 2048^2 matmul | {threads} | {2 * 2048**3 / 1e9:.1f} | "
+              f"{np.median(times[('matmul', threads)]) * 1e3:.1f} | {matmul_rate:.0f} | 1.00 |" + (" | | | |" if reference else ""))
+
+
+OP_GROUPS = [  # (group, aten ops), the first group that names an op takes it
+    ("convolutions, forward", ("aten::mkldnn_convolution", "aten::convolution", "aten::_convolution")),
+    ("convolutions, backward", ("aten::convolution_backward",)),
+    ("copies and layout (images, cat, expand)", ("aten::copy_", "aten::cat", "aten::contiguous", "aten::clone",
+                                                 "aten::_to_copy", "aten::to")),
+    ("heads (batched matmuls)", ("aten::baddbmm", "aten::bmm")),
+    ("linear layers (matmuls)", ("aten::addmm", "aten::mm")),
+    ("ReLU, forward and backward", ("aten::clamp_min", "aten::relu", "aten::relu_", "aten::threshold_backward",
+                                    "aten::clamp_min_")),
+]
+
+
+def profile_update(script_name: str = "matd3", reference: Path | None = None, updates: int = 10) -> None:
+    """The torch profiler's self time by op of `updates` tank updates, in groups (the optimizers' and the
+    soft updates' own ops by their record function), beside the wall time; what is left is Python."""
+    from torch.profiler import ProfilerActivity, profile
+
+    envs = make_env("tank_scoring", 8)
+    batch = sample_batch(envs, 512, True)
+    torch.manual_seed(0)
+    script = load_script(script_name, reference)
+    args, nets = build_learner(script, envs)
+    slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
+    for k in range(2):
+        script.update(batch, nets, *slices, args, k)
+    start = time.perf_counter()
+    for k in range(updates):
+        script.update(batch, nets, *slices, args, k)
+    wall = (time.perf_counter() - start) / updates
+    with profile(activities=[ProfilerActivity.CPU]) as profiler:
+        for k in range(updates):
+            script.update(batch, nets, *slices, args, k)
+    events = profiler.key_averages()
+    groups = {name: 0.0 for name, _ in OP_GROUPS}
+    optimizer = sum(e.cpu_time_total for e in events if e.key.startswith("Optimizer.")) / updates / 1e3
+    optimizer_ops = {"aten::_foreach_add_", "aten::_foreach_mul_", "aten::_foreach_lerp_", "aten::_foreach_addcmul_",
+                     "aten::_foreach_addcdiv_", "aten::_foreach_sqrt", "aten::_foreach_div_", "aten::_foreach_add",
+                     "aten::_foreach_maximum_"}
+    other = 0.0
+    for event in events:
+        if event.key.startswith("Optimizer.") or event.key in optimizer_ops or not event.key.startswith("aten::"):
+            continue
+        group = next((name for name, ops in OP_GROUPS if event.key in ops), None)
+        if group is None:
+            other += event.self_cpu_time_total
+        else:
+            groups[group] += event.self_cpu_time_total / updates / 1e3
+    total_self = sum(e.self_cpu_time_total for e in events) / updates / 1e3
+    print(f"\n## Where one {script_name} tank update's time goes ({'reference' if reference else 'this checkout'}, "
+          f"{torch.get_num_threads()} threads, load {os.getloadavg()[0]:.2f})\n")
+    print(f"wall {wall * 1e3:.1f} ms per update without the profiler; profiled self time {total_self:.1f} ms\n")
+    print("| part | ms | share of the profiled time |")
+    print("|---|---|---|")
+    for name, ms in [*groups.items(), ("optimizers (Adam.step, zero_grad)", optimizer),
+                     ("other ops (elementwise, soft updates, clipping, losses)",
+                      total_self - sum(groups.values()) - optimizer)]:
+        print(f"| {name} | {ms:.1f} | {ms / total_self:.0%} |")
 
 
 def profile_run() -> None:
@@ -115,10 +248,21 @@ def profile_run() -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--threads", type=int, nargs="+", default=[2], help="torch thread counts to time")
+    parser.add_argument("--reference", type=Path, help="another checkout whose scripts are timed alternately")
+    parser.add_argument("--scripts", nargs="+", default=SCRIPTS)
+    parser.add_argument("--env", default="tank_scoring", help="tank_scoring (batch 512) or simple_spread (batch 1024)")
+    parser.add_argument("--ops", action="store_true",
+                        help="only the profiler's split of a MATD3 update by op (and the reference's), at --threads")
     parser.add_argument("--profile", action="store_true", help="also profile a 20,000-step MATD3 run")
     args = parser.parse_args()
-    time_updates(args.repeats)
+    if args.ops:
+        torch.set_num_threads(args.threads[0])
+        for reference in ([args.reference] if args.reference else []) + [None]:
+            profile_update("matd3", reference)
+        return
+    time_updates(args.repeats, args.threads, args.reference, args.scripts, args.env)
     if args.profile:
         profile_run()
 

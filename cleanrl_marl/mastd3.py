@@ -112,6 +112,8 @@ class Encoder(nn.Module):
         self.units = nn.Sequential(nn.Linear(n_features, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU())
         channels, height, _ = self.image_shape
         cnn_side = ((height - 4) // 3 + 1 - 3) // 2 + 1  # 25 -> 8 -> 3
+        # the image rows (and columns) the CNN's output depends on: 22 of 25, the stride leaves the last 3 out
+        self.seen_side = ((cnn_side - 1) * 2 + 3 - 1) * 3 + 4
         self.image = nn.Sequential(
             nn.Conv2d(channels, 16, kernel_size=4, stride=3), nn.ReLU(),
             nn.Conv2d(16, 32, kernel_size=3, stride=2), nn.ReLU(),
@@ -119,12 +121,17 @@ class Encoder(nn.Module):
         )
         self.output_size = 2 * width
 
-    def forward(self, obs):
-        units = obs[:, : self.n_features]
-        # the image part as a (B, C, H, W) view, not a copy (each row's image is contiguous): 2x faster
+    def split(self, obs):
+        """Flat observations (B, obs) -> unit features (B, F) and images (B, C, H, W), both views of the rows;
+        the image cut to the `seen_side` rows and columns that reach the output (the same result, less work)."""
         channels, height, width = self.image_shape
-        image = obs.as_strided((obs.shape[0], channels, height, width), (obs.stride(0), height * width, width, 1),
-                               obs.storage_offset() + self.n_features)
+        image = obs.as_strided((obs.shape[0], channels, self.seen_side, self.seen_side),
+                               (obs.stride(0), height * width, width, 1), obs.storage_offset() + self.n_features)
+        return obs[:, : self.n_features], image
+
+    def forward(self, obs):
+        """`obs`: flat observations (B, obs), or the (unit features, images) pair that `encoder_inputs` makes."""
+        units, image = obs if isinstance(obs, tuple) else self.split(obs)
         return torch.cat([self.units(units), self.image(image)], 1)
 
 
@@ -134,6 +141,24 @@ def make_encoder(obs_size: int, layout, width: int):
         return nn.Identity(), obs_size
     encoder = Encoder(layout.n_features, layout.image_shape, width)
     return encoder, encoder.output_size
+
+
+def encoder_inputs(joint_obs, obs_slices, encoder):
+    """A sampled batch (B, joint_obs) as the networks read it: (each agent's input for its actor, the critics' input).
+
+    MPE: slices of the joint observation (views). Tank: each tank's unit features and image, with the images
+    (the part the CNN sees, `Encoder.split`) copied once per batch into one channels-last (B, H, W, C) block
+    per tank, (n, B, C, H, W) in all. The CPU convolutions are faster on that layout, and every encoder of the
+    update reads the one copy instead of copying a strided view of the rows at every call, forward and
+    backward (docs/matd3.md#tank).
+    """
+    if isinstance(encoder, nn.Identity):
+        return [joint_obs[:, s] for s in obs_slices], joint_obs
+    n_agents = len(obs_slices)
+    units, images = encoder.split(joint_obs.reshape(-1, joint_obs.shape[1] // n_agents))  # (B * n) rows, views
+    units, images = units.unflatten(0, (-1, n_agents)).transpose(0, 1), images.unflatten(0, (-1, n_agents))
+    images = images.permute(1, 0, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)  # (n, B, C, H, W) channels-last
+    return [(units[j], images[j]) for j in range(n_agents)], (units, images)
 
 
 class Actor(nn.Module):
@@ -191,6 +216,10 @@ class Critics(nn.Module):
         """(B, joint_obs) -> (B, joint_features): every agent's observation through the encoder."""
         if isinstance(self.encoder, nn.Identity):
             return joint_obs
+        if isinstance(joint_obs, tuple):  # (units (n, B, F), images (n, B, C, H, W)) from `encoder_inputs`
+            units, images = joint_obs
+            features = self.encoder((units.flatten(0, 1), images.flatten(0, 1)))  # (n * B, features), tank-major
+            return features.view(self.n_agents, units.shape[1], -1).transpose(0, 1).flatten(1)
         batch_size = joint_obs.shape[0]  # tank observations all have one size: one row per tank
         return self.encoder(joint_obs.reshape(batch_size * self.n_agents, -1)).reshape(batch_size, -1)
 
@@ -403,8 +432,12 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
     """One MASTD3 update of every agent: twin critics always, actors and targets every d-th call."""
     obs, next_obs, actions, rewards, terminations = batch
     n_agents = len(nets.actors)
+    # what the actors read (per agent) and the critics read (obs, next_obs): on tank each batch's images are
+    # laid out once for all the encoders of this update (`encoder_inputs`); MPE's are views of the batch
+    agent_obs, obs = encoder_inputs(obs, obs_slices, nets.qf1.encoder)
+    next_agent_obs, next_obs = encoder_inputs(next_obs, obs_slices, nets.qf1.encoder)
     with torch.no_grad():
-        next_actions = joint_actions_of(nets.target_actors, next_obs, obs_slices)
+        next_actions = torch.cat([actor(o) for actor, o in zip(nets.target_actors, next_agent_obs)], 1)
         candidates = candidate_actions(next_actions, action_slices, args.num_candidates, args.policy_noise,
                                        args.noise_clip)
         candidate_q1 = nets.qf1_target.candidates_forward(nets.qf1_target.encode(next_obs), next_actions, candidates,
@@ -427,7 +460,7 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
 
     if update_index % args.policy_frequency == 0:
         # agent i's critic 1 judges agent i's new action, the other agents' actions come from the batch
-        pre_activations = [actor.pre_activation(obs[:, s]) for actor, s in zip(nets.actors, obs_slices)]
+        pre_activations = [actor.pre_activation(o) for actor, o in zip(nets.actors, agent_obs)]
         policy_actions = [torch.tanh(pre) for pre in pre_activations]
         per_agent_inputs = torch.stack([
             torch.cat([policy_actions[k] if k == i else actions[:, s] for k, s in enumerate(action_slices)], 1)
@@ -435,11 +468,13 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
         ])
         with torch.no_grad():  # the critic is not trained here: its encoder needs no gradient
             features = nets.qf1.encode(obs)
+        nets.qf1.requires_grad_(False)  # nor do its heads' weights: the gradient flows through them to the actions
         actor_loss = -nets.qf1.heads(features, per_agent_inputs).mean(1)
         if args.actor_regularization:  # openai/maddpg's 1e-3 * mean(pre-tanh output^2), per agent
             actor_loss = actor_loss + args.actor_regularization * torch.stack([pre.pow(2).mean() for pre in pre_activations])
         nets.actor_optimizer.zero_grad()
         actor_loss.sum().backward()
+        nets.qf1.requires_grad_(True)
         for actor in nets.actors:
             nn.utils.clip_grad_norm_(actor.parameters(), args.max_grad_norm)
         nets.actor_optimizer.step()
