@@ -30,7 +30,7 @@ class Args:
     torch_threads: int = 1
     """number of CPU threads torch may use (2 cores: 1 is fastest for the MPE networks, 2 for tank's encoders)"""
     cuda: bool = False
-    """if toggled, cuda will be enabled (if available)"""
+    """if toggled, the networks and the updates run on the CUDA device (the replay buffer stays in host memory); an error where there is none"""
     save_model: bool = False
     """whether to save the model (actors, critics, args) into the `runs/{run_name}` folder"""
     capture_video: bool = False
@@ -124,10 +124,8 @@ class Encoder(nn.Module):
     def split(self, obs):
         """Flat observations (B, obs) -> unit features (B, F) and images (B, C, H, W), both views of the rows;
         the image cut to the `seen_side` rows and columns that reach the output (the same result, less work)."""
-        channels, height, width = self.image_shape
-        image = obs.as_strided((obs.shape[0], channels, self.seen_side, self.seen_side),
-                               (obs.stride(0), height * width, width, 1), obs.storage_offset() + self.n_features)
-        return obs[:, : self.n_features], image
+        image = obs[:, self.n_features :].unflatten(1, self.image_shape)
+        return obs[:, : self.n_features], image[:, :, : self.seen_side, : self.seen_side]
 
     def forward(self, obs):
         """`obs`: flat observations (B, obs), or the (unit features, images) pair that `encoder_inputs` makes."""
@@ -516,7 +514,9 @@ if __name__ == "__main__":
     torch.backends.cudnn.deterministic = args.torch_deterministic
     torch.set_num_threads(args.torch_threads)
     rng = np.random.default_rng(args.seed)
-    device = torch.device("cuda" if torch.cuda.is_available() and args.cuda else "cpu")
+    if args.cuda and not torch.cuda.is_available():
+        raise SystemExit("--cuda: torch sees no CUDA device here (torch.cuda.is_available() is False)")
+    device = torch.device("cuda" if args.cuda else "cpu")  # networks, sampled batches and updates
 
     # env setup
     env_options = dict(reward_mode=args.reward_mode, mpe_backend=args.mpe_backend, max_cycles=args.max_cycles,

@@ -1,0 +1,187 @@
+"""The tank update's fast layout (`encoder_inputs`, the cut image, frozen heads) against the plain formula, and --cuda."""
+
+import copy
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from cleanrl_marl import m2atd3, maddpg, mastd3, matd3, mathd3
+from cleanrl_marl.envs import make_env
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPTS = [maddpg, matd3, m2atd3, mastd3, mathd3]
+cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device here")
+
+
+@pytest.fixture(scope="module")
+def envs():
+    return make_env("tank_scoring", num_envs=2)
+
+
+def tank_obs(envs, batch=6, seed=0):
+    """Binary tank-like observations: random unit features, 0/1 images (20% ones)."""
+    g = torch.Generator().manual_seed(seed)
+    obs = (torch.rand(batch, sum(envs.observation_sizes), generator=g) < 0.2).float()
+    n_features = envs.observation_layouts[0].n_features
+    for s in matd3.slices_of(envs.observation_sizes):
+        obs[:, s.start : s.start + n_features] = torch.randn(batch, n_features, generator=g)
+    return obs
+
+
+def plain_encoding(encoder, obs):
+    """The paper's encoder on flat observations (B, obs), the whole image reshaped: the formula, no views or cuts."""
+    channels, height, width = encoder.image_shape
+    image = obs[:, encoder.n_features :].reshape(-1, channels, height, width)
+    return torch.cat([encoder.units(obs[:, : encoder.n_features]), encoder.image(image)], 1)
+
+
+def test_the_cnn_output_does_not_depend_on_the_image_part_the_encoder_cuts(envs):
+    torch.manual_seed(0)
+    layout = envs.observation_layouts[0]
+    encoder = matd3.Encoder(layout.n_features, layout.image_shape, width=8)
+    seen, (channels, side, _) = encoder.seen_side, layout.image_shape
+    assert seen == 22 and side == 25
+    obs = tank_obs(envs)[:, : envs.observation_sizes[0]].contiguous()
+    image = obs[:, layout.n_features :].view(-1, channels, side, side)
+    changed, last_seen = obs.clone(), obs.clone()
+    changed[:, layout.n_features :].view(-1, channels, side, side)[:, :, seen:, :] = 1 - image[:, :, seen:, :]
+    changed[:, layout.n_features :].view(-1, channels, side, side)[:, :, :, seen:] = 1 - image[:, :, :, seen:]
+    last_seen[:, layout.n_features :].view(-1, channels, side, side)[:, :, seen - 1, seen - 1] += 1.0
+    with torch.no_grad():
+        assert torch.equal(plain_encoding(encoder, changed), plain_encoding(encoder, obs))
+        assert not torch.equal(plain_encoding(encoder, last_seen), plain_encoding(encoder, obs))
+        assert torch.equal(encoder(obs), plain_encoding(encoder, obs))  # the cut view: the same numbers
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda s: s.__name__.split(".")[-1])
+def test_encoder_inputs_give_the_plain_encodings(script, envs):
+    torch.manual_seed(0)
+    layout, sizes = envs.observation_layouts[0], envs.observation_sizes
+    critics = script.Critics(3, sizes, 9, hidden_dim=16, layout=layout, encoder_width=8)
+    actors = [script.Actor(sizes[j], 3, 16, layout, 8) for j in range(3)]
+    obs = tank_obs(envs)
+    slices = script.slices_of(sizes)
+    agent_inputs, critic_input = script.encoder_inputs(obs, slices, critics.encoder)
+    units, images = critic_input
+    assert images.shape == (3, 6, 6, 22, 22) and images[0].is_contiguous(memory_format=torch.channels_last)
+    with torch.no_grad():
+        per_tank = [plain_encoding(critics.encoder, obs[:, s]) for s in slices]
+        torch.testing.assert_close(critics.encode(critic_input), torch.cat(per_tank, 1), rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(critics.encode(obs), torch.cat(per_tank, 1), rtol=1e-5, atol=1e-6)
+        for actor, agent_input, s in zip(actors, agent_inputs, slices):
+            torch.testing.assert_close(actor(agent_input), actor(obs[:, s]), rtol=1e-5, atol=1e-6)
+
+
+def test_encoder_inputs_of_mpe_are_the_batch_itself():
+    obs = torch.randn(4, 14)
+    slices = matd3.slices_of([3, 11])
+    agent_inputs, critic_input = matd3.encoder_inputs(obs, slices, torch.nn.Identity())
+    assert critic_input is obs
+    assert [a.data_ptr() for a in agent_inputs] == [obs[:, s].data_ptr() for s in slices]
+
+
+def tank_learner(script, envs, device="cpu"):
+    sys.path.insert(0, str(ROOT / "benchmark"))
+    import tank_training_speed
+
+    torch.manual_seed(0)
+    args, nets = tank_training_speed.build_learner(script, envs)
+    args.hidden_dim, args.batch_size = 16, 8
+    for name in vars(nets):
+        value = getattr(nets, name)
+        if isinstance(value, list):
+            for module in value:
+                module.to(device)
+        elif isinstance(value, torch.nn.Module):
+            value.to(device)
+    return args, nets
+
+
+def tank_batch(envs, device="cpu", batch=8):
+    g = torch.Generator().manual_seed(1)
+    return tuple(t.to(device) for t in (
+        tank_obs(envs, batch, seed=2), tank_obs(envs, batch, seed=3), torch.rand(batch, 9, generator=g) * 2 - 1,
+        torch.randn(3, batch, generator=g), torch.zeros(3, batch)))
+
+
+def parameters(nets):
+    return [p.detach().cpu().clone() for name in vars(nets) for module in
+            (getattr(nets, name) if isinstance(getattr(nets, name), list) else [getattr(nets, name)])
+            if isinstance(module, torch.nn.Module) for p in module.parameters()]
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda s: s.__name__.split(".")[-1])
+def test_the_tank_update_is_the_plain_update_up_to_rounding(script, envs, monkeypatch):
+    """Two updates (critics, then critics + actors) with the fast layout against the plain one: the flat batch
+    straight into every encoder, as before. Same seed, same noise: parameters equal to float rounding."""
+    results = []
+    for fast in (True, False):
+        args, nets = tank_learner(script, envs)
+        if not fast:  # every network reads the flat batch, as MPE's do
+            monkeypatch.setattr(script, "encoder_inputs",
+                                lambda obs, slices, encoder: ([obs[:, s] for s in slices], obs))
+        torch.manual_seed(5)
+        slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
+        for index in (1, 0):
+            script.update(tank_batch(envs), nets, *slices, args, index)
+        monkeypatch.undo()
+        results.append(parameters(nets))
+        assert all(p.requires_grad for name in ("qf", "qf1") if hasattr(nets, name)
+                   for p in getattr(nets, name).parameters()), "the critic is trainable again after the actor step"
+    moved = parameters(tank_learner(script, envs)[1])
+    assert any(not torch.equal(a, b) for a, b in zip(results[0], moved))
+    for fast, plain in zip(*results):
+        torch.testing.assert_close(fast, plain, rtol=1e-4, atol=1e-5)
+
+
+def test_frozen_critic_heads_give_the_actors_the_same_gradient():
+    """The actor step with the critic's weights frozen: the actors' gradients unchanged, bit for bit (MPE shapes)."""
+    grads = []
+    for freeze in (True, False):
+        torch.manual_seed(0)
+        critics = matd3.Critics(2, [3, 11], 8, hidden_dim=8)
+        actors = [matd3.Actor(3, 3, 8), matd3.Actor(11, 5, 8)]
+        obs = torch.randn(16, 14)
+        actions = torch.cat([a(obs[:, s]) for a, s in zip(actors, matd3.slices_of([3, 11]))], 1)
+        critics.requires_grad_(not freeze)
+        critics(obs, actions.expand(2, -1, -1)).sum().backward()
+        grads.append([p.grad.clone() for a in actors for p in a.parameters()])
+        assert all((p.grad is None) == freeze for p in critics.parameters())
+    assert all(torch.equal(a, b) for a, b in zip(*grads))
+
+
+@cuda
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda s: s.__name__.split(".")[-1])
+def test_cuda_update_runs_on_the_device_and_learns_what_the_cpu_does(script, envs):
+    results = []
+    for device in ("cuda", "cpu"):
+        args, nets = tank_learner(script, envs, device)
+        args.policy_noise = 0.0  # the devices draw different noise: compare the noise-free update
+        slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
+        for index in (1, 0):
+            metrics = script.update(tank_batch(envs, device), nets, *slices, args, index)
+        assert all(value.device.type == device for value in metrics.values())
+        results.append(parameters(nets))
+    for on_gpu, on_cpu in zip(*results):
+        torch.testing.assert_close(on_gpu, on_cpu, rtol=1e-3, atol=1e-4)
+
+
+@cuda
+def test_cuda_run_trains_on_the_device(tmp_path):
+    command = [sys.executable, str(ROOT / "cleanrl_marl" / "matd3.py"), "--env", "tank_scoring", "--cuda",
+               "--total-timesteps", "400", "--learning-starts", "200", "--batch-size", "32", "--buffer-size", "1000",
+               "--train-frequency", "40", "--eval-interval", "0", "--save-model"]
+    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="CUDA is available here")
+def test_cuda_without_a_device_is_a_clear_error(tmp_path):
+    command = [sys.executable, str(ROOT / "cleanrl_marl" / "matd3.py"), "--cuda", "--total-timesteps", "100"]
+    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert result.returncode != 0 and "--cuda: torch sees no CUDA device" in result.stderr
+    assert not (tmp_path / "runs").exists()
