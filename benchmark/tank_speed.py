@@ -31,17 +31,27 @@ import numpy as np
 
 REFERENCE = "mpe2 simple_spread_v4 (N=3)"
 OLD = "old: "  # name prefix of the reference version's envs
+# rows that the "x old" column compares with another row of the old version (the same rules)
+SAME_GAME_AS = {"tank scoring, paper's rules": "tank scoring (3 tanks)"}
 
 
-def tank_envs(package) -> dict:
-    """The timed tank envs of ``package`` (the installed ``tank`` or an older copy)."""
+def tank_envs(package, scenarios: Path | None = None) -> dict:
+    """The timed tank envs of ``package`` (the installed ``tank`` or an older copy whose shipped
+    workbooks are in ``scenarios``: it reads its own, not the installed package's)."""
     scoring, battle = package.scoring_v0, package.battle_v0
-    return {
-        "tank scoring (3 tanks)": lambda: scoring.parallel_env(),
-        "tank battle (3 v 3 easy bot)": lambda: battle.parallel_env(bot_difficulty="easy"),
-        "tank battle (3 v 3 hard bot)": lambda: battle.parallel_env(bot_difficulty="hard"),
-        "tank battle (3 v 3 both teams agents)": lambda: battle.parallel_env(controlled_teams=("red", "blue")),
+    maps = {} if scenarios is None else {
+        "scoring": {"scenario": scenarios / "scoring.xlsx"}, "battle": {"scenario": scenarios / "battle.xlsx"}}
+    envs = {
+        "tank scoring (3 tanks)": lambda: scoring.parallel_env(**maps.get("scoring", {})),
+        "tank battle (3 v 3 easy bot)": lambda: battle.parallel_env(bot_difficulty="easy", **maps.get("battle", {})),
+        "tank battle (3 v 3 hard bot)": lambda: battle.parallel_env(bot_difficulty="hard", **maps.get("battle", {})),
+        "tank battle (3 v 3 both teams agents)": lambda: battle.parallel_env(
+            controlled_teams=("red", "blue"), **maps.get("battle", {})),
     }
+    paper_scoring = Path(str(package.__file__)).parent / "scenarios" / "scoring_paper.xlsx"
+    if scenarios is None and paper_scoring.is_file():  # the scoring map without the navigation rules
+        envs["tank scoring, paper's rules"] = lambda: scoring.parallel_env(scenario=paper_scoring)
+    return envs
 
 
 def import_reference(folder: Path):
@@ -62,7 +72,8 @@ def make_envs(reference: Path | None = None) -> dict:
     envs = {REFERENCE: lambda: simple_spread_v4.parallel_env(N=3, continuous_actions=True)}
     envs.update(tank_envs(tank))
     if reference is not None:
-        envs.update({OLD + name: make for name, make in tank_envs(import_reference(reference)).items()})
+        old = tank_envs(import_reference(reference), scenarios=reference / "scenarios")
+        envs.update({OLD + name: make for name, make in old.items()})
     return envs
 
 
@@ -111,8 +122,9 @@ def main() -> None:
           "ratios per round)")
     for name, values in rates.items():
         line = f"{name:45s} {statistics.median(values):10.0f} {median_ratio(values, rates[REFERENCE]):8.2f}"
-        if OLD + name in rates:
-            line += f" {median_ratio(values, rates[OLD + name]):8.2f}"
+        old_name = OLD + SAME_GAME_AS.get(name, name)
+        if old_name in rates:
+            line += f" {median_ratio(values, rates[old_name]):8.2f}"
         print(line)
 
     if args.profile:

@@ -258,6 +258,10 @@ class Game:
         passable: a tank shoots through them); ``height * width`` where no such path exists."""
         return self._distance_rows[point][row][col]
 
+    def point_distance_table(self, point: tuple[int, int]) -> list[list[int]]:
+        """:meth:`point_distance` to ``point`` from every tile, ``[row][col]`` (shared: do not change it)."""
+        return self._distance_rows[point]
+
     def _point_distances(self) -> list[list[int]]:
         """``[row][col]``: :meth:`point_distance` to the nearest active point, 0 without points.
         Points move only when collected, so the table is rebuilt only when ``points`` changed."""

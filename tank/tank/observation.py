@@ -134,6 +134,7 @@ class ObservationBuilder:
         self._status_offset = self.layout.slot_offset("status") if scenario.rules.observe_status else None
         self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
         self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
+        self._point_tables: list[list[list[int]]] = []  # game.point_distance_table of each ordered point
         self._points: tuple[tuple[int, int], ...] | None = None  # the points the table holds
         self._base_hp: list[float] | None = None  # the base HPs the table holds
         self.state_size = self._zero_row * SLOT_WIDTH + N_LAYERS * scenario.height * scenario.width
@@ -253,12 +254,13 @@ class ObservationBuilder:
         points, tanks = game.points, game.tanks
         if points != self._ordered_points:  # points move only when collected: orders per tile until then
             self._ordered_points, self._order_at = list(points), {}
-        order_at, orders = self._order_at, []
+            self._point_tables = [game.point_distance_table(point) for point in points]
+        order_at, tables, orders = self._order_at, self._point_tables, []
         for index in indices:
             tile = (tanks[index].row, tanks[index].col)
             order = order_at.get(tile)
             if order is None:
-                distances = [game.point_distance(point, *tile) for point in points]
+                distances = [table[tile[0]][tile[1]] for table in tables]
                 order = order_at[tile] = tuple(sorted(range(len(points)), key=distances.__getitem__))
             orders.append(order)
         return tuple(orders)
