@@ -155,12 +155,30 @@ def test_duel_rewards_match_the_rules_sheet():
     assert checked["nonzero"] > 20  # the check saw real damage, kills and outcomes
 
 
-def test_scoring_rewards_match_the_rules_sheet():
-    env = scoring_v0.parallel_env()
+def path_lengths(terrain: np.ndarray, start: tuple[int, int]) -> dict[tuple[int, int], int]:
+    """Tiles reachable from ``start`` without crossing stone, with their path length (a plain BFS)."""
+    lengths, queue = {start: 0}, [start]
+    for r, c in queue:
+        for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+            inside = 0 <= nr < terrain.shape[0] and 0 <= nc < terrain.shape[1]
+            if inside and terrain[nr, nc] != STONE and (nr, nc) not in lengths:
+                lengths[(nr, nc)] = lengths[(r, c)] + 1
+                queue.append((nr, nc))
+    return lengths
+
+
+@pytest.mark.parametrize("workbook", ["scoring.xlsx", "scoring_paper.xlsx"])
+def test_scoring_rewards_match_the_rules_sheet(workbook):
+    env = scoring_v0.parallel_env(scenario=shipped_scenario(workbook))
     rules = env.scenario.rules
+    assert rules.path_distance == (workbook == "scoring.xlsx")  # the shipped map's rule, the paper's Manhattan
     touched = []
+    # the start map's stone never changes (bricks do, and count as passable): one BFS per candidate
+    paths = {point: path_lengths(env.scenario.terrain, point) for point in env.scenario.point_candidates}
 
     def distance(tank, points):
+        if rules.path_distance:
+            return min(paths[point].get((tank.row, tank.col), env.game.height * env.game.width) for point in points)
         return min(abs(tank.row - r) + abs(tank.col - c) for r, c in points)
 
     state = {}
