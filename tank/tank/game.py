@@ -167,6 +167,7 @@ class Game:
         self.tank_at = [row[:] for row in tank_at]
         self.views = views.copy()
         self._mask_table = mask_table.copy()
+        self._blocked_table = (1 - mask_table).astype(np.float32)  # the same, inverted, as observations show it
 
         self.tanks: list[Tank] = []
         for team in (0, 1):
@@ -241,6 +242,12 @@ class Game:
         width, tanks = self.width, self.tanks
         return self._mask_table.take([tanks[i].row * width + tanks[i].col for i in indices], axis=0)
 
+    def blocked_directions(self, indices: list[int]) -> np.ndarray:
+        """float32 (len(indices), 4): 1 - :meth:`move_masks`, 1 where a wall, base or the edge blocks
+        (the observation's status bits), a fresh array."""
+        width, tanks = self.width, self.tanks
+        return self._blocked_table.take([tanks[i].row * width + tanks[i].col for i in indices], axis=0)
+
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
         return self._free_at(tank.row, tank.col)
@@ -285,7 +292,9 @@ class Game:
                 self._update_mask(nr, nc)
 
     def _update_mask(self, r: int, c: int) -> None:
-        self._mask_table[r * self.width + c] = self._free_at(r, c)
+        free = self._free_at(r, c)
+        self._mask_table[r * self.width + c] = free
+        self._blocked_table[r * self.width + c] = [1 - f for f in free]
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray | list) -> list[float]:

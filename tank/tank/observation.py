@@ -232,13 +232,13 @@ class ObservationBuilder:
         relative[...] = features[:, :, 2:4] - own
         if has_empty_slot or not everyone_alive:  # zero the relative position of absent units (alive = 0)
             relative[...] = relative * features[:, :, :1]
+        if self._status_offset is not None:  # the last slot: written over the zero row it was gathered from
+            status = features[:, -1]
+            status[:, :4] = game.blocked_directions(indices)  # 1 where the wall mask is 0
+            status[:, 4] = (game.max_steps - game.step_count) / game.max_steps
+            status[:, 5] = 0.0  # the relative column computed above
         out = np.empty((k, self._size), dtype=np.float32)
         out[:, :n_features] = features.reshape(k, n_features)
-        if self._status_offset is not None:
-            status = out[:, self._status_offset : self._status_offset + SLOT_WIDTH]
-            status[:] = 0.0
-            status[:, :4] = 1 - game.move_masks(indices)  # blocked: 1 where the wall mask is 0
-            status[:, 4] = (game.max_steps - game.step_count) / game.max_steps
         images = out[:, n_features:].reshape(k, *self._image_shape)
         views = game.views
         for j, index in enumerate(indices):
