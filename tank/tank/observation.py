@@ -209,7 +209,8 @@ class ObservationBuilder:
         if cached is None:
             rows = self._slot_rows[list(indices)]
             if orders is not None:
-                rows[:, self._first_point_slot : self._first_point_slot + self.n_points] = self._point_row + np.array(orders, dtype=np.intp)
+                point_slots = slice(self._first_point_slot, self._first_point_slot + self.n_points)
+                rows[:, point_slots] = self._point_row + np.array(orders, dtype=np.intp)
             if len(self._rows_cache) >= _ROWS_CACHE_SIZE:  # many points: many orders
                 self._rows_cache.clear()
             cached = self._rows_cache[key] = (rows, bool((rows == self._zero_row).any()))
@@ -249,8 +250,9 @@ class ObservationBuilder:
 
     def _point_orders(self, game: Game, indices: list[int]) -> tuple[tuple[int, ...], ...]:
         """For each observer, the indices into ``game.points`` nearest first (``game.point_distance``:
-        Manhattan or path distance in tiles; a tie keeps the order of ``game.points``). Points are interchangeable, and with a
-        fixed order a policy would first have to learn which of its slots holds the nearest point."""
+        Manhattan or path distance in tiles; a tie keeps the order of ``game.points``). Points are
+        interchangeable, and with a fixed order a policy would first have to learn which of its slots
+        holds the nearest point."""
         points, tanks = game.points, game.tanks
         if points != self._ordered_points:  # points move only when collected: orders per tile until then
             self._ordered_points, self._order_at = list(points), {}
