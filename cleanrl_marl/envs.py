@@ -57,6 +57,8 @@ class EnvSpec:
     carried out in ``infos[agent]["executed_action"]``)"""
     scenario_files: bool = False
     """whether ``parallel_env(scenario=path)`` takes a scenario workbook (``--scenario``)"""
+    opponents: bool = False
+    """whether ``opponent=`` picks who drives the other team (``--opponent``, cleanrl_marl.opponents)"""
     train_defaults: Mapping[str, Any] = field(default_factory=dict)
     """the algorithm scripts' ``Args`` defaults that differ for this env (``--help`` shows them)"""
 
@@ -89,7 +91,8 @@ REGISTRY: dict[str, EnvSpec] = {
         train_defaults=TANK_TRAIN_DEFAULTS,
     ),
     "tank_battle": EnvSpec(
-        "tank.battle_v0", action_mask=True, scenario_files=True,
+        # blue's tanks numbered from its own side, as a frozen team driving blue (--opponent pool:DIR) sees them
+        "tank.battle_v0", {"mirror_blue": True}, action_mask=True, scenario_files=True, opponents=True,
         train_defaults=TANK_TRAIN_DEFAULTS,
     ),
 }
@@ -429,6 +432,7 @@ def make_env(
     max_cycles: int | None = None,
     scenario: str | None = None,
     action_mask: bool = True,
+    opponent: str | None = None,
     **env_kwargs: Any,
 ) -> VecEnv:
     """Make ``num_envs`` copies of the task ``env_id`` (not yet reset: call ``reset(seed)``).
@@ -444,6 +448,9 @@ def make_env(
         scenario: a scenario workbook, for ids that take one (tank).
         action_mask: for ids with an action mask (tank), apply it (the paper's mask); actions the
             mask changed come back in ``infos["executed_actions"]``.
+        opponent: for ids with an opponent team (tank_battle), who drives it: ``bot:easy``, ``bot:hard``,
+            ``pool:DIR`` (frozen checkpoints), or several separated by commas, taken by the copies in
+            turn (:mod:`cleanrl_marl.opponents`); ``None`` keeps the env's own (the easy bot).
         env_kwargs: passed to the task's ``parallel_env`` (or to the batched task).
     """
     spec = env_spec(env_id)
@@ -468,5 +475,12 @@ def make_env(
             kwargs["max_cycles"] = max_cycles
         if spec.action_mask and action_mask:
             kwargs["apply_action_mask"] = True
-        backend = PettingZooBackend(env_id, [lambda: module.parallel_env(**kwargs)] * num_envs)
+        makers = [lambda: module.parallel_env(**kwargs)]
+        if opponent is not None:
+            if not spec.opponents:
+                raise ValueError(f"env {env_id!r} has no opponent team to choose (--opponent is for tank_battle)")
+            from cleanrl_marl.opponents import opponent_env_makers, parse_opponents  # torch: only when asked
+
+            makers = opponent_env_makers(parse_opponents(opponent), module.parallel_env, env_id, kwargs)
+        backend = PettingZooBackend(env_id, [makers[k % len(makers)] for k in range(num_envs)])
     return VecEnv(backend, num_envs, reward_mode or spec.reward_mode)

@@ -22,9 +22,12 @@ A checkpoint is a ``torch.save`` of plain values only, loaded with ``torch.load(
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import io
+import os
 import pickle
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -32,7 +35,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
-from cleanrl_marl.envs import EpisodeStats, VecEnv, make_env
+from cleanrl_marl.envs import EpisodeStats, VecEnv, env_spec, make_env
 
 CHECKPOINT_FORMAT = 1
 REQUIRED_KEYS = ("format", "algorithm", "args", "agents", "observation_sizes", "action_sizes",
@@ -93,6 +96,63 @@ def rollout(policy: Policy, envs: VecEnv, seed: int | None = None,
             finished[ended] = True
     team_return, agent_returns, length, outcomes = zip(*(rows[k] for k in range(envs.num_envs)))
     return EpisodeStats(np.array(team_return), np.stack(agent_returns), np.array(length), list(outcomes))
+
+
+def outcome_rates(outcomes: Sequence[Any]) -> dict[str, float] | None:
+    """The shares of episodes that red won, drew and lost (``win_rate``, ``draw_rate``, ``loss_rate``), from
+    the tank battle outcomes of :class:`EpisodeStats`; None where the env reports no winner (scoring, MPE)."""
+    winners = [outcome.get("winner") for outcome in outcomes if outcome is not None]
+    if not any(winner is not None for winner in winners):
+        return None
+    n = len(outcomes)
+    return {"win_rate": winners.count("red") / n, "draw_rate": winners.count("draw") / n,
+            "loss_rate": winners.count("blue") / n}
+
+
+BOT_OPPONENTS = ("bot:easy", "bot:hard")
+DEFAULT_OPPONENT = "bot:easy"  # who drives the other team when --opponent is not given (tank.battle_v0's bot)
+
+
+class Evaluation:
+    """The scripts' periodic evaluation of the deterministic policy, logged to TensorBoard.
+
+    ``eval/episodic_return``: the mean team return of ``episodes`` episodes (one per env copy) of the
+    training env, from the same start states at every evaluation (``seed``), so evaluations compare
+    policies only. Where the env has an opponent team (tank battle), also the win, draw and loss rates
+    against the training opponent (``eval/win_rate`` ...) and against each scripted bot
+    (``eval/bot_easy/win_rate`` ..., a bot that is the training opponent is not played twice).
+    """
+
+    def __init__(self, env_id: str, episodes: int, seed: int, **env_options: Any):
+        self.seed = seed
+        self.envs = make_env(env_id, episodes, **env_options)
+        self.bot_envs: dict[str, VecEnv | None] = {}
+        if env_spec(env_id).opponents:
+            training_opponent = env_options.get("opponent") or DEFAULT_OPPONENT
+            for bot in BOT_OPPONENTS:
+                self.bot_envs[bot] = None if bot == training_opponent else make_env(
+                    env_id, episodes, **{**env_options, "opponent": bot})
+
+    def __call__(self, policy: Policy, writer: Any, global_step: int) -> EpisodeStats:
+        """Evaluate ``policy``, log it at ``global_step``, and return the training env's statistics."""
+        stats = rollout(policy, self.envs, seed=self.seed)
+        writer.add_scalar("eval/episodic_return", stats.team_return.mean(), global_step)
+        self._log_outcomes(writer, "eval", stats, global_step)
+        for bot, envs in self.bot_envs.items():
+            bot_stats = stats if envs is None else rollout(policy, envs, seed=self.seed)
+            self._log_outcomes(writer, f"eval/{bot.replace(':', '_')}", bot_stats, global_step)
+        return stats
+
+    @staticmethod
+    def _log_outcomes(writer: Any, prefix: str, stats: EpisodeStats, global_step: int) -> None:
+        for key, value in (outcome_rates(stats.outcomes) or {}).items():
+            writer.add_scalar(f"{prefix}/{key}", value, global_step)
+
+    def close(self) -> None:
+        self.envs.close()
+        for envs in self.bot_envs.values():
+            if envs is not None:
+                envs.close()
 
 
 def save_video(frames: Sequence[np.ndarray], path: str | Path, writer: Any = None, tag: str = "eval/video",
@@ -210,20 +270,36 @@ def make_eval_env(checkpoint: Checkpoint, num_envs: int, env_id: str | None = No
 
 
 def evaluate_checkpoint(path: str | Path, eval_episodes: int = 10, seed: int = 0,
-                        env_id: str | None = None, noise: float = 0.0) -> EpisodeStats:
+                        env_id: str | None = None, noise: float = 0.0, opponent: str | None = None) -> EpisodeStats:
     """Run the checkpoint's deterministic policy for ``eval_episodes`` episodes (one per env copy);
-    with ``noise`` > 0, with Gaussian noise of that standard deviation on its actions (:func:`with_noise`)."""
+    with ``noise`` > 0, with Gaussian noise of that standard deviation on its actions (:func:`with_noise`);
+    on tank battle against ``opponent`` (``bot:easy``, ``bot:hard``, ``pool:DIR``, or a checkpoint file:
+    that team drives blue; default the checkpoint's training opponent)."""
     if eval_episodes <= 0:
         raise ValueError(f"eval_episodes must be positive, got {eval_episodes}")
     checkpoint = load_checkpoint(path)
-    envs = make_eval_env(checkpoint, eval_episodes, env_id)
     policy = checkpoint.policy()
     if noise:
         policy = with_noise(policy, noise, np.random.default_rng(seed))
-    try:
-        return rollout(policy, envs, seed=seed)
-    finally:
-        envs.close()
+    with _opponent_folder(opponent or checkpoint.args.get("opponent")) as opponent:
+        envs = make_eval_env(checkpoint, eval_episodes, env_id, **({"opponent": opponent} if opponent else {}))
+        try:
+            return rollout(policy, envs, seed=seed)
+        finally:
+            envs.close()
+
+
+@contextlib.contextmanager
+def _opponent_folder(opponent: str | None):
+    """``opponent``, with a checkpoint file turned into ``pool:`` a temporary folder that holds only it."""
+    if opponent is None or not opponent.endswith(".cleanrl_model"):
+        yield opponent
+        return
+    if not Path(opponent).is_file():
+        raise FileNotFoundError(f"--opponent {opponent}: no checkpoint there")
+    with tempfile.TemporaryDirectory() as folder:
+        os.symlink(Path(opponent).resolve(), Path(folder) / Path(opponent).name)
+        yield f"pool:{folder}"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -233,8 +309,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the evaluation envs")
     parser.add_argument("--noise", type=float, default=0.0,
                         help="standard deviation of Gaussian noise on the actions (0: the deterministic policy)")
+    parser.add_argument("--opponent", help="tank battle: who drives blue: bot:easy, bot:hard, pool:DIR or a "
+                        "checkpoint file (default: the checkpoint's training opponent)")
     args = parser.parse_args(argv)
-    episodes = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed, noise=args.noise)
+    try:
+        episodes = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed, noise=args.noise,
+                                       opponent=args.opponent)
+    except (FileNotFoundError, ValueError) as error:
+        parser.error(str(error))
     returns = episodes.team_return
     print(f"{len(returns)} episodes: mean team return {np.mean(returns):.2f} +- {np.std(returns):.2f} (std)")
     winners = [outcome["winner"] for outcome in episodes.outcomes if outcome is not None]

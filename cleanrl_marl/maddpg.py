@@ -17,7 +17,7 @@ from torch.utils.tensorboard import SummaryWriter
 
 from cleanrl_marl.buffers import ReplayBuffer, slices_of
 from cleanrl_marl.envs import make_env, train_defaults
-from cleanrl_marl.evaluation import policy_from_actors, rollout, save_checkpoint, save_video
+from cleanrl_marl.evaluation import Evaluation, policy_from_actors, rollout, save_checkpoint, save_video
 
 
 @dataclass
@@ -52,6 +52,8 @@ class Args:
     """tank ids: a scenario workbook (.xlsx) to train on instead of the shipped map (docs/tank.md)"""
     action_mask: bool = True
     """tank ids: apply the paper's action mask (no move into walls); the buffer stores the executed action"""
+    opponent: Optional[str] = None
+    """tank_battle: who drives blue: `bot:easy` (default), `bot:hard`, `pool:DIR` (frozen checkpoints), or several, comma-separated (docs/tank.md)"""
     total_timesteps: int = 1_500_000
     """total env steps of the experiment, summed over the env copies (60,000 episodes of 25 steps)"""
     num_envs: int = 8
@@ -336,9 +338,10 @@ if __name__ == "__main__":
 
     # env setup
     env_options = dict(reward_mode=args.reward_mode, mpe_backend=args.mpe_backend, max_cycles=args.max_cycles,
-                       scenario=args.scenario, action_mask=args.action_mask)
+                       scenario=args.scenario, action_mask=args.action_mask, opponent=args.opponent)
     envs = make_env(args.env, args.num_envs, **env_options)
-    eval_envs = make_env(args.env, args.eval_episodes, **env_options)  # one evaluation episode per copy
+    # one episode per copy, the same start states at every evaluation (seed + 10,000): they compare policies only
+    evaluation = Evaluation(args.env, args.eval_episodes, args.seed + 10_000, **env_options)
     if args.capture_video:  # one rendered copy; MPE renders through mpe2 itself
         video_env = make_env(args.env, 1, **{**env_options, "mpe_backend": "mpe2"}, render_mode="rgb_array")
     n_agents, layouts = envs.num_agents, envs.observation_layouts
@@ -432,9 +435,7 @@ if __name__ == "__main__":
 
         if args.eval_interval and steps_done >= next_eval_step:
             next_eval_step += args.eval_interval
-            # the same start states at every evaluation (seed + 10,000), so evaluations compare policies only
-            eval_return = rollout(policy, eval_envs, seed=args.seed + 10_000).team_return.mean()
-            writer.add_scalar("eval/episodic_return", eval_return, global_step)
+            evaluation(policy, writer, global_step)  # tank battle: also the win, draw and loss rates against each bot
             if args.capture_video:
                 frames = []
                 rollout(policy, video_env, seed=args.seed + 10_000, on_step=lambda env: frames.append(env.render()))
@@ -455,5 +456,5 @@ if __name__ == "__main__":
         print(f"model saved to {model_path}")
 
     envs.close()
-    eval_envs.close()
+    evaluation.close()
     writer.close()

@@ -68,6 +68,9 @@ def test_smoke_run_logs_expected_keys_and_saves_loadable_checkpoint(script, env,
     assert all(np.isfinite(returns))
     if env in MPE_ENVS:
         assert len(returns) == 600 // 25 // 2  # 2 copies end together
+    if env == "tank_battle":  # the win, draw and loss rates, against the training opponent and each bot
+        assert {f"eval/{against}{rate}_rate" for against in ("", "bot_easy/", "bot_hard/")
+                for rate in ("win", "draw", "loss")} <= keys
     assert "SPS" in stdout and "return(last 100 ep)" in stdout
 
     checkpoint_path = run_dir / f"{script}.cleanrl_model"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import warnings
@@ -55,6 +56,12 @@ class TankEnv(ParallelEnv):
         bot_difficulty: ``"easy"`` or ``"hard"``, for the bot-driven tanks.
         apply_action_mask: True to zero the move component that points into a wall, base or
             the map edge before the game sees the action (the paper's action mask).
+        mirror_blue: True to show blue agents the map upside down (``ObservationBuilder.mirror``: their
+            observations and action masks), to turn their ``move_y`` around, and to number blue's
+            tanks in the reading order of that view (bottom row first), so that on a map mirrored
+            top to bottom (battle.xlsx) ``blue_k`` starts where ``red_k`` does in its own view and a
+            team trained as red plays blue (self-play). Red's observations list blue's tanks in
+            that order too, whoever drives them.
         max_cycles: episode length in steps; overrides the rules sheet's ``max_steps``.
         render_mode: ``None``, ``"human"`` or ``"rgb_array"``.
         task_name: the ``metadata["name"]``.
@@ -74,6 +81,7 @@ class TankEnv(ParallelEnv):
         controlled_teams: tuple[str, ...] | list[str] | str = ("red",),
         bot_difficulty: str = "easy",
         apply_action_mask: bool = False,
+        mirror_blue: bool = False,
         max_cycles: int | None = None,
         render_mode: str | None = None,
         task_name: str = "tank_v0",
@@ -82,8 +90,9 @@ class TankEnv(ParallelEnv):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if bot_difficulty not in DIFFICULTIES:
             raise ValueError(f"bot_difficulty must be one of {DIFFICULTIES}, got {bot_difficulty!r}")
-        if not isinstance(apply_action_mask, (bool, np.bool_)):
-            raise TypeError(f"apply_action_mask must be True or False, got {apply_action_mask!r}")
+        for name, flag in (("apply_action_mask", apply_action_mask), ("mirror_blue", mirror_blue)):
+            if not isinstance(flag, (bool, np.bool_)):
+                raise TypeError(f"{name} must be True or False, got {flag!r}")
         if isinstance(scenario, (str, os.PathLike)):
             scenario = load_scenario(scenario)
         elif not isinstance(scenario, Scenario):
@@ -95,6 +104,9 @@ class TankEnv(ParallelEnv):
             if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1:
                 raise ValueError(f"max_cycles must be a positive whole number, got {max_cycles!r}")
             scenario = scenario.replace_rules(max_steps=int(max_cycles))
+        if mirror_blue:  # blue's tanks numbered in its own view's reading order: blue_k mirrors red_k
+            bottom_up = sorted(scenario.spawns[1], key=lambda tile: (scenario.height - 1 - tile[0], tile[1]))
+            scenario = dataclasses.replace(scenario, spawns=(scenario.spawns[0], tuple(bottom_up)))
         self.scenario = scenario
         self.metadata = {**TankEnv.metadata, "name": task_name}
         self.render_mode = render_mode
@@ -111,6 +123,7 @@ class TankEnv(ParallelEnv):
         self._index = {tanks[i][0]: i for i in controlled}
         self.possible_agents = list(self._index)
         self._bot_tanks = [i for i in range(len(tanks)) if i not in controlled]
+        self._mirrored_tanks = frozenset(i for i in controlled if mirror_blue and tanks[i][1] == 1)
         self._observation_space = spaces.Box(-1.0, 1.0, (self.observation_layout.size,), np.float32)
         self._action_space = MoveMaskedBox(-1.0, 1.0, ACTION_SHAPE, np.float32)
         self.state_space = spaces.Box(-1.0, 1.0, (self._observations.state_size,), np.float32)
@@ -164,8 +177,8 @@ class TankEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._warned_departed = False
         rows, _ = self._rows_of(self.agents)
-        observations = dict(zip(self.agents, self._observations.observe(game, rows)))
-        infos = {agent: {"action_mask": mask} for agent, mask in zip(self.agents, game.move_masks(rows))}
+        observations = dict(zip(self.agents, self._observe(rows)))
+        infos = {agent: {"action_mask": mask} for agent, mask in zip(self.agents, self._move_masks(rows))}
         if self.render_mode == "human":
             self.render()
         return observations, infos
@@ -179,7 +192,7 @@ class TankEnv(ParallelEnv):
         tank_rewards = game.step(commands)
 
         over, truncated = game.over, game.truncated
-        observations = dict(zip(agents, self._observations.observe(game, rows)))
+        observations = dict(zip(agents, self._observe(rows)))
         if first_tanks:  # the agents are tanks 0, 1, ...: rewards line up
             rewards = dict(zip(agents, tank_rewards))
         else:
@@ -191,10 +204,12 @@ class TankEnv(ParallelEnv):
         else:  # every agent's tank is alive (the dead left env.agents when they died)
             terminations = dict.fromkeys(agents, over)
             truncations = dict.fromkeys(agents, truncated and not over)
-        infos = {agent: {"action_mask": mask} for agent, mask in zip(agents, game.move_masks(rows))}
+        infos = {agent: {"action_mask": mask} for agent, mask in zip(agents, self._move_masks(rows))}
         if self.apply_action_mask:  # what the game carried out, for learners that store it
             for agent, i in zip(agents, rows):
-                infos[agent]["executed_action"] = np.array(commands[i], dtype=np.float32)
+                move_x, move_y, shoot = commands[i]
+                executed = (move_x, -move_y, shoot) if i in self._mirrored_tanks else commands[i]
+                infos[agent]["executed_action"] = np.array(executed, dtype=np.float32)
         if over or truncated or game.tank_destroyed:
             self.agents = [agent for agent in agents if not (terminations[agent] or truncations[agent])]
             if not self.agents:
@@ -222,6 +237,23 @@ class TankEnv(ParallelEnv):
             return {"winner": None, "reason": None}
         winner = None if game.winner is None else ("draw" if game.winner == -1 else TEAM_NAMES[game.winner])
         return {"winner": winner, "reason": reason}
+
+    def _observe(self, rows: list[int]) -> np.ndarray:
+        """Observations of tanks ``rows``, the mirrored ones (``mirror_blue``) upside down."""
+        observations = self._observations.observe(self.game, rows)
+        if self._mirrored_tanks:
+            flipped = [j for j, i in enumerate(rows) if i in self._mirrored_tanks]
+            observations[flipped] = self._observations.mirror(observations[flipped])
+        return observations
+
+    def _move_masks(self, rows: list[int]) -> np.ndarray:
+        """Move masks (up, right, down, left) of tanks ``rows``, the mirrored ones with up and down swapped."""
+        masks = self.game.move_masks(rows)
+        if self._mirrored_tanks:
+            for j, i in enumerate(rows):
+                if i in self._mirrored_tanks:
+                    masks[j, [0, 2]] = masks[j, [2, 0]]
+        return masks
 
     def _rows_of(self, agents: list[str]) -> tuple[list[int], bool]:
         """Tank indices of ``agents``, and whether they are tanks 0, 1, ... in order (cached:
@@ -253,6 +285,8 @@ class TankEnv(ParallelEnv):
             commands = self._commands
             for i, action in zip(rows, agent_actions):
                 commands[i] = action
+        for i in self._mirrored_tanks.intersection(rows):  # up in a mirrored view is down on the map
+            commands[i][1] = -commands[i][1]
         if self.apply_action_mask:
             for i in rows:
                 move_x, move_y, shoot = commands[i]

@@ -146,6 +146,9 @@ class Game:
         measure = _path_distances if self.rules.path_distance else _manhattan_distances
         self._distance_arrays = {point: measure(scenario, point) for point in scenario.point_candidates}
         self._distance_rows = {point: table.tolist() for point, table in self._distance_arrays.items()}
+        # [team]: the same distance from every tile to that team's enemy base (rule reward_base_distance), or None
+        enemy_bases = [scenario.bases[1 - team] if self.rules.reward_base_distance else None for team in (0, 1)]
+        self._enemy_base_rows = [None if base is None else measure(scenario, base).tolist() for base in enemy_bases]
         self.rng = np.random.default_rng()
 
     # ------------------------------------------------------------------ reset
@@ -191,6 +194,7 @@ class Game:
         self.points: list[tuple[int, int]] = [sc.point_candidates[i] for i in chosen]
         self._measure_point_distances()
         self._point_distance = [self._nearest_point_distance(t) for t in self.tanks]
+        self._base_distance = [self.enemy_base_distance(t) for t in self.tanks]
 
     def _start_map(self) -> tuple:
         """The map at the start of every episode (it depends on the scenario only), built once:
@@ -314,6 +318,8 @@ class Game:
         self._move(live, actions)
         if self.points:
             self._collect_points(live)
+        if self.rules.reward_base_distance:
+            self._shape_toward_enemy_bases(live)
         fired = []
         for tank in live:
             if actions[tank.index][2] > 0 and tank.cooldown == 0:
@@ -394,6 +400,19 @@ class Game:
         if collected:  # distances for the next step's shaping are measured to the new points
             for tank in live:
                 self._point_distance[tank.index] = self._nearest_point_distance(tank)
+
+    def enemy_base_distance(self, tank: Tank) -> int:
+        """Distance in tiles (as :meth:`point_distance` measures it) from ``tank`` to its enemy base; 0
+        without the rule ``reward_base_distance`` or without an enemy base."""
+        rows = self._enemy_base_rows[tank.team]
+        return 0 if rows is None else rows[tank.row][tank.col]
+
+    def _shape_toward_enemy_bases(self, live: list[Tank]) -> None:
+        rewards, previous, per_tile = self._rewards, self._base_distance, self.rules.reward_base_distance
+        for tank in live:
+            distance = self.enemy_base_distance(tank)
+            rewards[tank.index] += per_tile * (previous[tank.index] - distance)
+            previous[tank.index] = distance
 
     def _respawn_point(self, here: tuple[int, int]) -> None:
         """Move the collected point ``here`` to another candidate: free of points and tanks if possible."""

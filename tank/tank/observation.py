@@ -248,6 +248,23 @@ class ObservationBuilder:
             images[j] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
         return out
 
+    def mirror(self, observations: np.ndarray) -> np.ndarray:
+        """``observations`` (k, layout.size) as a tank would see the map upside down (rows reversed), in
+        place, and returned: row -> 1 - row and rel_row -> -rel_row for present units, face_up and
+        face_down swapped, blocked_up and blocked_down swapped, the image's rows reversed. On a map
+        mirrored top to bottom (battle.xlsx) a blue tank's mirrored observation reads as a red tank's."""
+        k, n_slots = len(observations), self._n_slots
+        features = observations[:, : self._n_features].reshape(k, n_slots, SLOT_WIDTH)
+        units = features[:, : n_slots - 1] if self._status_offset is not None else features
+        units[:, :, 2] = units[:, :, 0] - units[:, :, 2]  # alive (1) - row; absent units are all zeros
+        units[:, :, 4] = -units[:, :, 4]
+        units[:, :, [6, 8]] = units[:, :, [8, 6]]
+        if self._status_offset is not None:
+            features[:, -1, [0, 2]] = features[:, -1, [2, 0]]
+        images = observations[:, self._n_features :].reshape(k, *self._image_shape)
+        images[...] = images[:, :, ::-1].copy()
+        return observations
+
     def _point_orders(self, game: Game, indices: list[int]) -> tuple[tuple[int, ...], ...]:
         """For each observer, the indices into ``game.points`` nearest first (``game.point_distance``:
         Manhattan or path distance in tiles; a tie keeps the order of ``game.points``). Points are

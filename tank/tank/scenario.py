@@ -189,6 +189,10 @@ class Rules:
     reward_point_distance: float = _rule(
         0.1, "reward per tile that a tank's distance to the nearest point shrinks (negative when it grows)", *_R
     )
+    reward_base_distance: float = _rule(
+        0.0, "reward per tile that a tank's distance to the enemy base shrinks (negative when it grows; 0 = none)",
+        *_R,
+    )
     reward_damage: float = _rule(0.1, "reward to the shooter per HP of damage to an enemy tank", *_R)
     reward_kill: float = _rule(1.0, "reward to the shooter for destroying an enemy tank", *_R)
     reward_base_damage: float = _rule(0.2, "reward to the shooter per HP of damage to the enemy base", *_R)
@@ -206,8 +210,8 @@ class Rules:
     bullets_collide: bool = _rule(True, "1: bullets of opposing teams that meet destroy each other")
     shared_reward: bool = _rule(False, "1: every tank receives the sum of its team's rewards instead of its own")
     path_distance: bool = _rule(
-        False, "1: a tank's distance to a point (shaping, nearest-first slots) is the shortest path around stone "
-        "walls and bases; 0: the Manhattan distance"
+        False, "1: a tank's distance to a point or the enemy base (shaping, nearest-first slots) is the shortest "
+        "path around stone walls and bases; 0: the Manhattan distance"
     )
     observe_status: bool = _rule(
         False, "1: each observation ends with a status slot: the 4 blocked-direction bits and the fraction of "

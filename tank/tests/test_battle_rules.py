@@ -1,0 +1,114 @@
+"""What lets a battle team learn to attack and play either side: shaping toward the enemy base
+(rule ``reward_base_distance``) and blue's mirrored view (env option ``mirror_blue``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tank import battle_v0
+from tank.env import TankEnv
+from tank.observation import SLOT_WIDTH, STATUS_NAMES
+
+# joystick actions [move_x, move_y, shoot]
+UP, RIGHT, DOWN, LEFT, STAY = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1), (0, 0, -1)
+
+# red's tank below a stone wall, the blue base above it: straight up is no way there, the path
+# goes around the wall's right end
+BASE_BEHIND_WALL = """
+b....
+.....
+SSS..
+.R...
+B...r
+"""
+
+
+def rewards_of(make_game, rules, moves) -> list[float]:
+    game = make_game(BASE_BEHIND_WALL, {"reward_damage_taken": 0.0, **rules})
+    red, blue = game.tanks[0].index, game.tanks[1].index
+    rewards = []
+    for move in moves:
+        actions = [list(STAY), list(STAY)]
+        actions[red] = list(move)
+        rewards.append(game.step(np.array(actions, dtype=np.float32))[red])
+    return rewards
+
+
+def test_base_distance_shaping_follows_the_path_around_walls(make_game):
+    rules = {"reward_base_distance": 1.0}
+    # to (3,3), then up beside the wall: each move shortens the path (8 -> 4 tiles) ...
+    assert rewards_of(make_game, {**rules, "path_distance": 1}, (RIGHT, RIGHT, UP, UP)) == [1.0] * 4
+    # ... while the Manhattan distance to (0,0) first grows
+    assert rewards_of(make_game, {**rules, "path_distance": 0}, (RIGHT, RIGHT, UP, UP)) == [-1.0, -1.0, 1.0, 1.0]
+    assert rewards_of(make_game, {**rules, "path_distance": 1}, (LEFT, STAY, RIGHT)) == [-1.0, 0.0, 1.0]
+
+
+def test_no_base_distance_shaping_by_default(make_game):
+    game = make_game(BASE_BEHIND_WALL)
+    assert game.rules.reward_base_distance == 0.0
+    assert game.enemy_base_distance(game.tanks[0]) == 0
+    assert rewards_of(make_game, {}, (RIGHT, RIGHT, UP)) == [0.0, 0.0, 0.0]
+
+
+def test_each_team_is_shaped_toward_the_other_team_s_base(make_game):
+    game = make_game(BASE_BEHIND_WALL, {"reward_base_distance": 1.0, "path_distance": 1})
+    red, blue = game.tanks
+    assert game.enemy_base_distance(red) == 8  # to the blue base at (0,0), around the wall
+    assert game.enemy_base_distance(blue) == 4  # (4,0) to the red base at (4,4): along the bottom row
+
+
+def shipped_battle(**options) -> TankEnv:
+    return battle_v0.parallel_env(controlled_teams=("red", "blue"), **options)
+
+
+def test_mirrored_blue_on_the_mirrored_map_sees_what_red_sees():
+    # battle.xlsx is mirrored top to bottom and the teams start mirrored: at the start each blue tank's
+    # mirrored observation is the mirror red tank's
+    env = shipped_battle(mirror_blue=True)
+    observations, infos = env.reset(seed=0)
+    layout = env.observation_layout
+    for k in range(3):
+        red, blue = observations[f"red_{k}"], observations[f"blue_{k}"]
+        np.testing.assert_allclose(blue, red, atol=1e-6)  # 1 - row rounds differently from row
+        np.testing.assert_array_equal(infos[f"blue_{k}"]["action_mask"], infos[f"red_{k}"]["action_mask"])
+    # without the option blue's tanks are numbered top down: the tank at (2, 10) is blue_2, not blue_0
+    plain, _ = shipped_battle().reset(seed=0)
+    _, plain_image = layout.split(plain["blue_2"])
+    _, mirrored_image = layout.split(observations["blue_0"])
+    np.testing.assert_array_equal(mirrored_image, plain_image[:, ::-1])
+    assert not np.allclose(plain["blue_2"], observations["blue_0"])
+
+
+def test_mirrored_blue_moves_up_the_mirrored_map():
+    env = shipped_battle(mirror_blue=True)
+    observations, _ = env.reset(seed=0)
+    blue, red = env.game.tanks[4], env.game.tanks[1]  # blue_1 at (0, 0), red_1 at (20, 0)
+    start = blue.row, red.row
+    actions = {agent: np.array(STAY, dtype=np.float32) for agent in env.agents}
+    actions["red_1"] = actions["blue_1"] = np.array(UP, dtype=np.float32)  # "up" in each one's own view
+    observations, *_ = env.step(actions)
+    assert (blue.row, red.row) == (start[0] + 1, start[1] - 1)  # blue went down the map, red up
+    np.testing.assert_allclose(observations["blue_1"], observations["red_1"], atol=1e-6)
+
+
+def test_mirrored_status_and_facing_swap_up_and_down():
+    env = shipped_battle(mirror_blue=True)
+    env.reset(seed=0)
+    builder = env._observations
+    layout = env.observation_layout
+    observation = np.zeros((1, layout.size), dtype=np.float32)
+    features, _ = layout.split(observation)
+    features[0, 1, :] = [1, 1, 0.25, 0.5, 0.5, -0.25, 1, 0, 0, 0, 0]  # own tank facing up
+    status = features[0, -1]
+    status[:5] = [1, 0, 0, 1, 0.5]  # blocked up and left, half the episode left
+    mirrored, _ = layout.split(builder.mirror(observation.copy()))
+    np.testing.assert_allclose(mirrored[0, 1], [1, 1, 0.75, 0.5, -0.5, -0.25, 0, 0, 1, 0, 0])
+    assert dict(zip(STATUS_NAMES, mirrored[0, -1][:5])) == {
+        "blocked_up": 0, "blocked_right": 0, "blocked_down": 1, "blocked_left": 1, "time_left": 0.5}
+    assert mirrored[0, 0].tolist() == [0.0] * SLOT_WIDTH  # an absent unit stays all zeros
+
+
+def test_mirror_blue_is_refused_unless_a_flag():
+    with pytest.raises(TypeError, match="mirror_blue"):
+        shipped_battle(mirror_blue="yes")

@@ -1,0 +1,161 @@
+"""--opponent: who drives tank battle's blue team (bots, frozen checkpoints), and the win rates logged."""
+
+import pickle
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from cleanrl_marl import evaluation
+from cleanrl_marl.envs import make_env
+from cleanrl_marl.evaluation import Evaluation, outcome_rates, save_checkpoint
+from cleanrl_marl.opponents import parse_opponents
+from tests.test_scripts import TANK_RUN, run_script
+
+STAY_UP = (0.0, 1.0, -1.0)  # joystick up, no shot
+
+
+class ConstantActor(torch.nn.Module):
+    """An actor that always asks for ``action`` (a frozen team that is easy to recognise)."""
+
+    def __init__(self, action):
+        super().__init__()
+        self.register_buffer("action", torch.tensor(action, dtype=torch.float32))
+
+    def forward(self, obs):
+        return self.action.expand(obs.shape[0], -1) + 0.0 * obs[:, :1]
+
+
+class ZeroCritic(torch.nn.Module):
+    def forward(self, joint_obs, joint_actions):
+        return joint_actions.sum(-1) * 0.0 + joint_obs[:, 0] * 0.0
+
+
+def write_team(path, env_id="tank_battle", action=STAY_UP):
+    """A weights-only checkpoint of a team whose every tank plays ``action``, trained (nominally) on ``env_id``."""
+    envs = make_env(env_id, 1)
+    args = SimpleNamespace(env=env_id, scenario=None, max_cycles=None, reward_mode=None, action_mask=False)
+    actors = [ConstantActor(action) for _ in envs.agents]
+    save_checkpoint(path, "matd3", args, envs, actors, ZeroCritic(), {})
+    envs.close()
+    return path
+
+
+@pytest.mark.parametrize("bad", ["bot:medium", "pool:", "easy", "", "bot:easy,,bot:hard"])
+def test_a_bad_opponent_is_an_error_naming_the_flag(bad):
+    with pytest.raises(ValueError, match="--opponent"):
+        parse_opponents(bad)
+    with pytest.raises(ValueError, match="--opponent"):
+        make_env("tank_battle", 1, opponent=bad)
+
+
+def test_opponents_are_for_battle_and_pools_must_exist(tmp_path):
+    with pytest.raises(ValueError, match="no opponent team"):
+        make_env("tank_scoring", 1, opponent="bot:hard")
+    with pytest.raises(ValueError, match="does not exist"):
+        make_env("tank_battle", 1, opponent=f"pool:{tmp_path / 'missing'}")
+    with pytest.raises(ValueError, match="no checkpoints"):
+        make_env("tank_battle", 1, opponent=f"pool:{tmp_path}")
+
+
+def test_env_copies_take_the_opponents_in_turn():
+    envs = make_env("tank_battle", 3, opponent="bot:easy,bot:hard")
+    assert [env.bot_difficulty for env in envs._backend._envs] == ["easy", "hard", "easy"]
+    assert envs.agents == ["red_0", "red_1", "red_2"]
+
+
+def test_a_pool_team_drives_blue_in_its_mirrored_view(tmp_path):
+    write_team(tmp_path / "up.cleanrl_model")
+    envs = make_env("tank_battle", 2, opponent=f"pool:{tmp_path}")
+    assert envs.agents == ["red_0", "red_1", "red_2"]  # the learner sees red only
+    envs.reset(seed=0)
+    game = envs._backend._envs[0].env.game
+    blue_rows = [tank.row for tank in game.tanks if tank.team == 1]
+    for _ in range(4):
+        envs.step([np.zeros((2, 3), dtype=np.float32)] * 3)
+    # "up" in blue's mirrored view is down the map, toward red; red stood still
+    assert all(tank.row > row for tank, row in zip([t for t in game.tanks if t.team == 1], blue_rows))
+
+
+def test_a_pool_reads_only_weights_only_checkpoints_of_the_same_task(tmp_path):
+    pickled = tmp_path / "pickled"
+    pickled.mkdir()
+    with open(pickled / "team.cleanrl_model", "wb") as file:  # a pickled object: loading it could run code
+        pickle.dump({"format": 1, "actors": SimpleNamespace(x=1)}, file)
+    with pytest.raises(ValueError, match="refused"):
+        make_env("tank_battle", 1, opponent=f"pool:{pickled}")
+    scoring = tmp_path / "scoring"
+    scoring.mkdir()
+    write_team(scoring / "scorer.cleanrl_model", env_id="tank_scoring")
+    with pytest.raises(ValueError, match="trained on 'tank_scoring'"):
+        make_env("tank_battle", 1, opponent=f"pool:{scoring}")
+
+
+def test_a_pool_sees_checkpoints_that_appear_during_a_run(tmp_path):
+    write_team(tmp_path / "a.cleanrl_model")
+    envs = make_env("tank_battle", 1, opponent=f"pool:{tmp_path}")
+    pool = envs._backend._envs[0].pool
+    assert len(pool._teams) == 1
+    write_team(tmp_path / "b.cleanrl_model", action=(0.0, -1.0, 1.0))
+    envs.reset(seed=1)  # the next episode draws from both
+    assert len(pool._teams) == 2
+
+
+def test_outcome_rates_count_red_s_wins_draws_and_losses():
+    outcomes = [{"winner": "red"}, {"winner": "blue"}, {"winner": "draw"}, {"winner": "red"}]
+    assert outcome_rates(outcomes) == {"win_rate": 0.5, "draw_rate": 0.25, "loss_rate": 0.25}
+    assert outcome_rates([None, None]) is None  # MPE
+    assert outcome_rates([{"winner": None, "reason": "time_up"}]) is None  # scoring
+
+
+class Recorder:
+    def __init__(self):
+        self.scalars = {}
+
+    def add_scalar(self, tag, value, step):
+        self.scalars[tag] = value
+
+
+def test_evaluation_logs_win_draw_and_loss_rates_against_each_bot(tmp_path):
+    write_team(tmp_path / "up.cleanrl_model")
+    team = evaluation.load_checkpoint(tmp_path / "up.cleanrl_model")
+    writer = Recorder()
+    evaluate = Evaluation("tank_battle", 2, seed=5, max_cycles=30)
+    evaluate(team.policy(), writer, 100)
+    tags = set(writer.scalars)
+    for prefix in ("eval", "eval/bot_easy", "eval/bot_hard"):
+        assert {f"{prefix}/win_rate", f"{prefix}/draw_rate", f"{prefix}/loss_rate"} <= tags
+        rates = [writer.scalars[f"{prefix}/{key}"] for key in ("win_rate", "draw_rate", "loss_rate")]
+        assert sum(rates) == pytest.approx(1.0)
+    assert writer.scalars["eval/win_rate"] == writer.scalars["eval/bot_easy/win_rate"]  # the default opponent
+    assert evaluate.bot_envs["bot:easy"] is None  # not played twice
+    evaluate.close()
+    scoring = Recorder()
+    Evaluation("tank_scoring", 1, seed=5, max_cycles=5)(lambda obs: [np.zeros((1, 3), np.float32)] * 3, scoring, 1)
+    assert set(scoring.scalars) == {"eval/episodic_return"}
+
+
+def test_evaluation_cli_plays_a_checkpoint_against_another(tmp_path, capsys):
+    write_team(tmp_path / "red.cleanrl_model")
+    write_team(tmp_path / "blue.cleanrl_model", action=(0.0, 0.0, 1.0))
+    evaluation.main([str(tmp_path / "red.cleanrl_model"), "--episodes", "2", "--opponent",
+                     str(tmp_path / "blue.cleanrl_model")])
+    assert "outcomes:" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        evaluation.main([str(tmp_path / "red.cleanrl_model"), "--opponent", "bot:medium"])
+    assert "--opponent" in capsys.readouterr().err
+
+
+def test_a_script_trains_against_bots_and_a_pool_together(tmp_path):
+    pool = tmp_path / "pool"
+    pool.mkdir()
+    write_team(pool / "up.cleanrl_model")
+    run_dir, _ = run_script("matd3", "tank_battle", tmp_path, "--save-model", "--opponent",
+                            f"bot:hard,pool:{pool}", *TANK_RUN)
+    checkpoint = evaluation.load_checkpoint(run_dir / "matd3.cleanrl_model")
+    assert checkpoint.args["opponent"] == f"bot:hard,pool:{pool}"
+    # evaluated against its training opponents by default, or against another
+    assert len(evaluation.evaluate_checkpoint(run_dir / "matd3.cleanrl_model", 2).outcomes) == 2
+    stats = evaluation.evaluate_checkpoint(run_dir / "matd3.cleanrl_model", 2, opponent="bot:easy")
+    assert all(outcome["winner"] in ("red", "blue", "draw") for outcome in stats.outcomes)
