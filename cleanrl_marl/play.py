@@ -26,6 +26,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
+from cleanrl_marl.envs import REGISTRY
 from cleanrl_marl.evaluation import Checkpoint, load_checkpoint
 
 TASKS = {"tank_scoring": "scoring", "tank_battle": "battle"}
@@ -46,7 +47,8 @@ def pretrained_path(name: str) -> Path:
 def checkpoint_policy_factory(checkpoint: Checkpoint, name: str = "checkpoint") -> Callable[[str, Any, Any], Any]:
     """A tank.play policy factory: tank k of a team is driven by the checkpoint's actor k.
 
-    Observations are team-relative (friendly units first), so a team trained as red can drive blue.
+    Observations are team-relative (friendly units first) and, on tank_battle, blue's are mirrored
+    (``--mirror-blue``), so a team trained as red drives blue.
     ``name`` is what the window's legend and the records call this driver.
     """
 
@@ -83,6 +85,8 @@ def _tank_argv(checkpoint: Checkpoint) -> list[str]:
         argv += ["--max-steps", str(checkpoint.args["max_cycles"])]
     if checkpoint.args.get("action_mask", True):
         argv.append("--action-mask")
+    if REGISTRY[env_id].kwargs.get("mirror_blue"):  # blue numbered (and, for a policy, seen) as in training
+        argv.append("--mirror-blue")
     return argv
 
 

@@ -79,6 +79,21 @@ class IdleController:
         return np.array([0.0, 0.0, -1.0], dtype=np.float32)
 
 
+class MapFrameController:
+    """Wraps a controller that steers by the map (the keyboard, the scripted bot) for an agent whose
+    view is mirrored (``TankEnv(mirror_blue=True)``): its ``move_y`` turned around, so that the
+    tank still moves where the controller means on the map."""
+
+    def __init__(self, inner: Controller) -> None:
+        self.inner = inner
+        self.name = describe(inner)
+
+    def act(self, agent: str, observation: np.ndarray, game: Any) -> np.ndarray:
+        action = np.array(self.inner.act(agent, observation, game), dtype=np.float32)
+        action[1] = -action[1]
+        return action
+
+
 def describe(controller: Controller) -> str:
     """A short name for records and the legend: "bot:easy", "keyboard:player 1", "policy:..."."""
     return getattr(controller, "name", type(controller).__name__)

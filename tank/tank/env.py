@@ -111,6 +111,7 @@ class TankEnv(ParallelEnv):
         self.metadata = {**TankEnv.metadata, "name": task_name}
         self.render_mode = render_mode
         self.apply_action_mask = bool(apply_action_mask)
+        self.mirror_blue = bool(mirror_blue)
         self.bot_difficulty = bot_difficulty
         self.controlled_teams = self._team_ids(controlled_teams)
 

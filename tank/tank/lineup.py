@@ -5,7 +5,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
-from .controllers import BotController, Controller, IdleController, PolicyController, PolicyFactory, describe
+from .controllers import (
+    BotController, Controller, IdleController, MapFrameController, PolicyController, PolicyFactory, describe,
+)
 from .env import TankEnv
 from .scenario import TEAM_NAMES
 
@@ -66,6 +68,10 @@ def build_controllers(
                 controllers[agent] = PolicyController(policy, name=f"policy:{name}")
         else:
             controllers.update(dict.fromkeys(agents, BotController(difficulty, bot_seed)))
+    if env.mirror_blue:  # policies read the mirrored view; the keyboard and the bot steer by the map
+        for agent, controller in controllers.items():
+            if agent.startswith(f"{TEAM_NAMES[1]}_") and not isinstance(controller, PolicyController):
+                controllers[agent] = MapFrameController(controller)
     return controllers, humans
 
 

@@ -79,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     add("--tile-size", type=int, default=24, help="pixels per tile (default 24)")
     add("--action-mask", action="store_true",
         help="apply the paper's wall mask to every tank's action (as policies trained with it expect)")
+    add("--mirror-blue", action="store_true",
+        help="blue's policy sees the map upside down and numbers its tanks from its own side (a team trained "
+             "as red on tank_battle plays blue; the keyboard and the bot still steer by the map)")
     add("--record", type=Path, metavar="FILE",
         help="save the episode to FILE (.npz; load with tank.recording.load_episode)")
     add("--record-state", action="store_true", help="also record env.state() at every step")
@@ -157,6 +160,7 @@ def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, Polic
         bot_difficulty=args.difficulty,
         max_cycles=args.max_steps,
         apply_action_mask=args.action_mask,
+        mirror_blue=args.mirror_blue,
     )
     try:
         controllers, humans = build_controllers(env, mode=args.mode, human_team=args.human_team,
@@ -176,6 +180,7 @@ def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, Polic
         "difficulty": args.difficulty,
         "max_steps": env.game.max_steps,
         "action_mask": args.action_mask,
+        "mirror_blue": args.mirror_blue,
         "controllers": {agent: describe(c) for agent, c in controllers.items()},
     }
     try:

@@ -112,3 +112,30 @@ def test_mirrored_status_and_facing_swap_up_and_down():
 def test_mirror_blue_is_refused_unless_a_flag():
     with pytest.raises(TypeError, match="mirror_blue"):
         shipped_battle(mirror_blue="yes")
+
+
+def test_the_keyboard_and_the_bot_still_steer_blue_by_the_map_when_its_view_is_mirrored():
+    from tank.controllers import BotController, MapFrameController, PolicyController
+    from tank.lineup import build_controllers
+
+    env = shipped_battle(mirror_blue=True)
+    env.reset(seed=0)
+
+    def up_policy(agent, observation_space, action_space):
+        return lambda observation: np.array(UP, dtype=np.float32)
+
+    controllers, _ = build_controllers(env, mode="bvb", seed=0, policies={"red": (up_policy, "up")})
+    assert all(isinstance(controllers[f"red_{k}"], PolicyController) for k in range(3))
+    assert all(isinstance(controllers[f"blue_{k}"], MapFrameController) for k in range(3))
+    bot = controllers["blue_0"].inner
+    assert isinstance(bot, BotController) and controllers["blue_0"].name == "bot:easy"
+    # the wrapper sends the bot's map-frame action with move_y turned, which the env turns back
+    bot.bot.rng = np.random.default_rng(1)
+    twin = BotController("easy", seed=0)
+    twin.bot.rng = np.random.default_rng(1)
+    np.testing.assert_array_equal(controllers["blue_0"].act("blue_0", None, env.game),
+                                  twin.act("blue_0", None, env.game) * np.array([1, -1, 1], dtype=np.float32))
+    plain_env = shipped_battle()
+    plain_env.reset(seed=0)
+    plain, _ = build_controllers(plain_env, mode="bvb", seed=0)
+    assert not any(isinstance(c, MapFrameController) for c in plain.values())
