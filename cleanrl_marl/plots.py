@@ -87,6 +87,7 @@ class Comparison:
     high: float
     p_value: float
     confidence: float = CONFIDENCE
+    detectable: float = math.nan  # the difference the test detects with POWER at its level (t-tests; else nan)
 
     @property
     def verdict(self) -> str:
@@ -94,6 +95,32 @@ class Comparison:
         if not self.p_value < 1 - self.confidence:  # also when p is nan (fewer than 2 runs)
             return "not separable at this budget"
         return "held" if self.mean_a > self.mean_b else "not held"
+
+
+POWER = 0.8
+
+
+def detectable_difference(standard_error: float, dof: float, confidence: float = CONFIDENCE,
+                          power: float = POWER) -> float:
+    """The smallest true difference of means that a two-sided t-test at level 1 - ``confidence`` rejects
+    with probability ``power``, for a difference estimated with ``standard_error`` on ``dof`` degrees of
+    freedom: the d with P(|T| > t_crit) = power, T noncentral t with noncentrality d / standard_error."""
+    from scipy import optimize, stats
+
+    if not (standard_error > 0 and dof > 0):
+        return math.nan
+    critical = stats.t.ppf(0.5 + confidence / 2, dof)
+
+    def shortfall(noncentrality: float) -> float:
+        # scipy's noncentral t gives nan far in its upper tail, where the probability is 1
+        upper = np.nan_to_num(stats.nct.sf(critical, dof, noncentrality), nan=1.0)
+        lower = np.nan_to_num(stats.nct.cdf(-critical, dof, noncentrality), nan=0.0)
+        return float(upper + lower - power)
+
+    high = critical + 1.0
+    while shortfall(high) < 0:
+        high *= 2
+    return float(optimize.brentq(shortfall, 0.0, high) * standard_error)
 
 
 def welch_test(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE) -> Comparison:
@@ -112,7 +139,7 @@ def welch_test(a: Sequence[float], b: Sequence[float], confidence: float = CONFI
     half_width = stats.t.ppf(0.5 + confidence / 2, dof) * math.sqrt(var_a + var_b)
     p_value = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
     return Comparison("Welch's t", a.mean(), b.mean(), difference - half_width, difference + half_width, p_value,
-                      confidence)
+                      confidence, detectable_difference(math.sqrt(var_a + var_b), dof, confidence))
 
 
 def bootstrap_test(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE,
@@ -139,8 +166,9 @@ def one_sample_test(a: Sequence[float], value: float, confidence: float = CONFID
         return Comparison("one-sample t", a.mean(), value, math.nan, math.nan, math.nan, confidence)
     mean, half_width = mean_ci(a, confidence)
     p_value = float(stats.ttest_1samp(a, value).pvalue) if a.std() > 0 else float(mean == value)  # exact
+    detectable = detectable_difference(a.std(ddof=1) / math.sqrt(len(a)), len(a) - 1, confidence)
     return Comparison("one-sample t", mean, value, mean - value - half_width, mean - value + half_width, p_value,
-                      confidence)
+                      confidence, detectable)
 
 
 TESTS = {"welch": welch_test, "bootstrap": bootstrap_test}
@@ -333,6 +361,9 @@ class Verdict:
         c = self.comparison
         detail = (f"{c.test}, p = {c.p_value:.3g}; means {c.mean_a:.2f} vs {c.mean_b:.2f}, difference "
                   f"{c.mean_a - c.mean_b:+.2f} [{c.confidence:.0%} CI {c.low:+.2f}, {c.high:+.2f}]")
+        if c.verdict.startswith("not separable") and math.isfinite(c.detectable):
+            detail += (f"; these runs detect a difference of {c.detectable:.2f} or more with {POWER:.0%} power at "
+                       f"the {1 - c.confidence:.0%} level")
         return f"{self.claim} on {self.panel}: {c.verdict} ({detail})"
 
 
@@ -390,7 +421,7 @@ def evaluate_figure(summaries: Sequence[RunSummary], spec: FigureSpec, test: str
             elif _number(better) is not None and worse.lower() in by_label:  # "value > line": the line's side
                 line_test = one_sample_test(by_label[worse.lower()], _number(better))
                 comparison = Comparison(line_test.test, line_test.mean_b, line_test.mean_a, -line_test.high,
-                                        -line_test.low, line_test.p_value, line_test.confidence)
+                                        -line_test.low, line_test.p_value, line_test.confidence, line_test.detectable)
             elif better.lower() in by_label and worse.lower() in by_label:
                 comparison = TESTS[test](by_label[better.lower()], by_label[worse.lower()])
             else:

@@ -224,3 +224,31 @@ def test_fig5_true_compares_the_last_true_values_with_maddpgs(tmp_path):
     verdicts = {v.claim: v.comparison.verdict for v in result.verdicts}
     assert verdicts == {"MATD3 > MADDPG": "held", "M2ATD3 > MADDPG": "not separable at this budget"}
     assert any("mastd3" in problem.lower() for problem in result.not_judged)
+
+
+def test_the_detectable_difference_is_rejected_with_80_percent_power():
+    from scipy import stats
+
+    from cleanrl_marl.plots import detectable_difference
+
+    n, sd = 20, 3.0
+    se = sd * math.sqrt(2 / n)
+    difference = detectable_difference(se, 2 * n - 2)
+    assert 2.80 * se < difference < 2.90 * se  # (z_0.975 + z_0.8) se, a little more for t on 38 dof
+    rng = np.random.default_rng(0)
+    a = rng.normal(difference, sd, (4000, n))
+    b = rng.normal(0.0, sd, (4000, n))
+    rejected = np.mean(stats.ttest_ind(a, b, axis=1, equal_var=False).pvalue < 0.05)
+    assert abs(rejected - 0.8) < 0.025, rejected
+    half = rng.normal(difference / 2, sd, (4000, n))  # half that difference is missed most of the time
+    assert np.mean(stats.ttest_ind(half, b, axis=1, equal_var=False).pvalue < 0.05) < 0.4
+
+
+def test_a_not_separable_verdict_says_what_the_runs_could_have_detected():
+    from cleanrl_marl.plots import Verdict, welch_test
+
+    comparison = welch_test([1.0, 2.0, 3.0, 4.0], [1.5, 2.5, 3.5, 2.0])
+    text = str(Verdict("A > B", "panel", comparison))
+    assert "not separable" in text and f"detect a difference of {comparison.detectable:.2f} or more" in text
+    held = str(Verdict("A > B", "panel", welch_test([10.0, 11.0, 12.0], [1.0, 2.0, 3.0])))
+    assert "held" in held and "detect" not in held
