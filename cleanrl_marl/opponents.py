@@ -138,12 +138,11 @@ class FrozenOpponentEnv:
         return self._split(observations, infos)
 
     def step(self, actions: dict[str, Any]):
-        blue = [agent for agent in self._opponents if agent in self.env.agents]
-        if blue:
-            with torch.no_grad():
-                for agent in blue:
-                    observation = torch.as_tensor(self._observations[agent])[None]
-                    actions = {**actions, agent: self._actors[self._opponents.index(agent)](observation)[0].numpy()}
+        actions = dict(actions)
+        with torch.no_grad():  # blue_k is driven by the frozen team's actor k
+            for k, agent in enumerate(self._opponents):
+                if agent in self.env.agents:
+                    actions[agent] = self._actors[k](torch.as_tensor(self._observations[agent])[None])[0].numpy()
         observations, rewards, terminations, truncations, infos = self.env.step(actions)
         mine = [agent for agent in observations if agent in self.possible_agents]
         split_obs, split_infos = self._split(observations, infos)
