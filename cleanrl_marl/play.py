@@ -5,9 +5,10 @@
     python -m cleanrl_marl.play aivai RED.cleanrl_model --difficulty hard --headless --record vs_bot.npz
     python -m cleanrl_marl.play aivai runs/tank_scoring__matd3__1__1700000000/matd3.cleanrl_model   # watch
     python -m cleanrl_marl.play aivai --pretrained scoring          # watch the team that ships with the project
+    python -m cleanrl_marl.play pvai                                # you against the battle team that ships
 
 ``pvai``: you (WASD + SPACE, ``--human-team``, blue by default) against the checkpoint's team in a
-window. ``aivai``: the first checkpoint drives red, the second (if given) blue, else the scripted
+window; without a checkpoint, against the battle team that ships with the project. ``aivai``: the first checkpoint drives red, the second (if given) blue, else the scripted
 bot (``--difficulty``) does. Any other option goes to ``python -m tank.play`` (``--seed``,
 ``--record``, ``--fps``, ``--max-steps``, ...). The task and scenario are the checkpoint's, and
 the paper's action mask is applied when the checkpoint was trained with it.
@@ -33,14 +34,13 @@ TASKS = {"tank_scoring": "scoring", "tank_battle": "battle"}
 TEAMS = ("red", "blue")
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 # the trained teams that ship with the project (how each was trained and how strong it is: README.md)
-PRETRAINED = {"scoring": "tank_scoring_matd3.cleanrl_model"}
+PRETRAINED = {"scoring": "tank_scoring_matd3.cleanrl_model", "battle": "tank_battle_matd3.cleanrl_model"}
 
 
 def pretrained_path(name: str) -> Path:
     """The shipped checkpoint called ``name`` (a key of :data:`PRETRAINED`)."""
     if name not in PRETRAINED:
-        raise ValueError(f"--pretrained {name!r}: the project ships {sorted(PRETRAINED)}; no trained battle team "
-                         "ships yet (train one: python cleanrl_marl/m2atd3.py --env tank_battle --save-model)")
+        raise ValueError(f"--pretrained {name!r}: the project ships {', '.join(sorted(PRETRAINED))}")
     return PRETRAINED_DIR / PRETRAINED[name]
 
 
@@ -108,6 +108,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.checkpoints.insert(0, str(pretrained_path(args.pretrained)))
         except ValueError as error:
             parser.error(str(error))
+    if args.mode == "pvai" and not args.checkpoints:
+        args.checkpoints.append(str(pretrained_path("battle")))
     if not args.checkpoints:
         parser.error(f"{args.mode} needs a checkpoint file or --pretrained NAME ({', '.join(sorted(PRETRAINED))})")
     if len(args.checkpoints) > (1 if args.mode == "pvai" else 2):

@@ -53,8 +53,16 @@ def test_the_shipped_scoring_team_plays_in_the_window_and_collects_points(capsys
     episodes = evaluate_checkpoint(play.pretrained_path("scoring"), eval_episodes=4, seed=10_000)
     assert episodes.team_return.mean() > 100, episodes.team_return
     with pytest.raises(SystemExit):
-        play.main(["aivai", "--pretrained", "battle"])  # no battle team ships yet
-    assert "no trained battle team ships yet" in capsys.readouterr().err
+        play.main(["aivai", "--pretrained", "duel"])
+    assert "ships battle, scoring" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        play.main(["pvai"])
+        play.main(["aivai"])
     assert "needs a checkpoint file or --pretrained" in capsys.readouterr().err
+
+
+def test_pvai_without_a_checkpoint_plays_against_the_shipped_battle_team_which_beats_the_easy_bot(capsys, monkeypatch):
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # the window under SDL's dummy driver: the player stands still
+    assert play.main(["pvai", "--max-steps", "5", "--fps", "0"]) == 0
+    assert "episode 5 steps" in capsys.readouterr().out
+    episodes = evaluate_checkpoint(play.pretrained_path("battle"), eval_episodes=4, seed=20_000, opponent="bot:easy")
+    assert [outcome["winner"] for outcome in episodes.outcomes].count("red") >= 3
