@@ -3,7 +3,8 @@
 One buffer serves every script: transitions of all agents as joint rows, each observation stored
 once, the binary image planes of the tank observations packed 8 to a byte (docs/matd3.md#tank).
 
-`slices_of` gives each agent's block of a joint row (observations, actions) from the per-agent sizes.
+`slices_of` gives each agent's block of a joint row (observations, actions) from the per-agent sizes;
+`encoder_inputs` lays a sampled batch out as the scripts' networks read it (tank: the images once per batch).
 """
 
 from __future__ import annotations
@@ -57,6 +58,13 @@ class ReplayBuffer:
         self.final_obs = {}  # row -> packed real last observation of an episode that ended there
         self.has_final_obs = np.zeros(capacity, dtype=bool)
         self.has_bits = bits > 0  # MPE: no binary parts, the dense rows are the observations
+
+    @classmethod
+    def for_envs(cls, capacity: int, envs, device: str | torch.device) -> "ReplayBuffer":
+        """The buffer of a `VecEnv`'s transitions: an agent's image (its `observation_layout`, tank) stored as bits."""
+        binary_sizes = [int(np.prod(layout.image_shape)) if layout else 0 for layout in envs.observation_layouts]
+        return cls(capacity, envs.observation_sizes, binary_sizes, sum(envs.action_sizes), envs.num_agents,
+                   envs.num_envs, device)
 
     def pack(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint observations (N, joint_obs) -> (dense floats, packed bits); refuses non-binary image values."""
@@ -112,3 +120,22 @@ class ReplayBuffer:
         # rewards and terminations agent-first, (n_agents, B), like the critics' outputs
         return (as_tensor(obs), as_tensor(next_obs), as_tensor(self.actions[rows]),
                 as_tensor(self.rewards[rows]).T, as_tensor(self.terminations[rows]).T)
+
+
+def encoder_inputs(joint_obs: torch.Tensor, obs_slices: Sequence[slice], encoder: torch.nn.Module):
+    """A sampled batch (B, joint_obs) as the networks read it: (each agent's input for its actor, the critics' input).
+
+    MPE (`encoder` is the identity): slices of the joint observation (views). Tank (the scripts' `Encoder`):
+    each tank's unit features and image, with the images (the part the CNN sees, `Encoder.split`) copied once
+    per batch into one channels-last (B, H, W, C) block per tank, (n, B, C, H, W) in all. The CPU convolutions
+    are faster on that layout, and every encoder of the update reads the one copy instead of copying a strided
+    view of the rows at every call, forward and backward (docs/matd3.md#tank). Every network reading the flat
+    batch (`[joint_obs[:, s] for s in obs_slices], joint_obs`) gives the same values (tests/test_tank_update.py).
+    """
+    if isinstance(encoder, torch.nn.Identity):
+        return [joint_obs[:, s] for s in obs_slices], joint_obs
+    n_agents = len(obs_slices)
+    units, images = encoder.split(joint_obs.reshape(-1, joint_obs.shape[1] // n_agents))  # (B * n) rows, views
+    units, images = units.unflatten(0, (-1, n_agents)).transpose(0, 1), images.unflatten(0, (-1, n_agents))
+    images = images.permute(1, 0, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)  # (n, B, C, H, W) channels-last
+    return [(units[j], images[j]) for j in range(n_agents)], (units, images)

@@ -127,7 +127,8 @@ def _exported(module: torch.nn.Module, example_inputs: tuple, batch_dims: Sequen
 
 def save_checkpoint(path: str | Path, algorithm: str, args: Any, envs: VecEnv, actors: Sequence[torch.nn.Module],
                     critic_1: torch.nn.Module, state_dicts: dict[str, Any]) -> None:
-    """Write a checkpoint (see the module docstring). ``args`` is the script's ``Args``."""
+    """Write a checkpoint (see the module docstring), making its folder where needed. ``args`` is the script's ``Args``."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     example_batch = 4  # any size above 1: a size-1 example would be specialised by the export
     actor_programs = [
         _exported(actor, (torch.zeros(example_batch, size),), [0]) for actor, size in zip(actors, envs.observation_sizes)

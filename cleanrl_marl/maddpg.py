@@ -4,7 +4,6 @@ import os
 import random
 import sys
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import Optional
 
@@ -13,11 +12,11 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 import tyro
-from torch.utils.tensorboard import SummaryWriter
 
-from cleanrl_marl.buffers import ReplayBuffer, slices_of
+from cleanrl_marl.buffers import ReplayBuffer, encoder_inputs, slices_of
 from cleanrl_marl.envs import make_env, train_defaults
-from cleanrl_marl.evaluation import policy_from_actors, rollout, save_checkpoint, save_video
+from cleanrl_marl.evaluation import policy_from_actors, save_checkpoint
+from cleanrl_marl.training import Every, RunLog, check_args, torch_device
 
 
 @dataclass
@@ -132,24 +131,6 @@ def make_encoder(obs_size: int, layout, width: int):
     return encoder, encoder.output_size
 
 
-def encoder_inputs(joint_obs, obs_slices, encoder):
-    """A sampled batch (B, joint_obs) as the networks read it: (each agent's input for its actor, the critics' input).
-
-    MPE: slices of the joint observation (views). Tank: each tank's unit features and image, with the images
-    (the part the CNN sees, `Encoder.split`) copied once per batch into one channels-last (B, H, W, C) block
-    per tank, (n, B, C, H, W) in all. The CPU convolutions are faster on that layout, and every encoder of the
-    update reads the one copy instead of copying a strided view of the rows at every call, forward and
-    backward (docs/matd3.md#tank).
-    """
-    if isinstance(encoder, nn.Identity):
-        return [joint_obs[:, s] for s in obs_slices], joint_obs
-    n_agents = len(obs_slices)
-    units, images = encoder.split(joint_obs.reshape(-1, joint_obs.shape[1] // n_agents))  # (B * n) rows, views
-    units, images = units.unflatten(0, (-1, n_agents)).transpose(0, 1), images.unflatten(0, (-1, n_agents))
-    images = images.permute(1, 0, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)  # (n, B, C, H, W) channels-last
-    return [(units[j], images[j]) for j in range(n_agents)], (units, images)
-
-
 class Actor(nn.Module):
     """One agent's deterministic policy: its own observation -> action in [-1, 1]."""
 
@@ -220,11 +201,6 @@ class Critics(nn.Module):
 
     def forward(self, joint_obs, joint_actions):
         return self.heads(self.encode(joint_obs), joint_actions)
-
-
-def joint_actions_of(actors, obs, obs_slices):
-    """Every agent's actor on its own slice of the joint observation, concatenated: (B, joint_action)."""
-    return torch.cat([actor(obs[:, s]) for actor, s in zip(actors, obs_slices)], dim=1)
 
 
 def maddpg_target(rewards, terminations, next_q, gamma: float):
@@ -307,20 +283,10 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
     return {"qf1_loss": qf_loss.detach(), "qf1_values": qf_values.detach().mean(1), "actor_loss": actor_loss.detach()}
 
 
-def check_args(args: Args):
-    for name in ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_dim", "encoder_width",
-                 "train_frequency", "eval_episodes"):
-        if getattr(args, name) <= 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
-    for name in ("learning_starts", "eval_interval", "actor_regularization", "checkpoint_interval", "exploration_noise"):
-        if getattr(args, name) < 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
-
-
 if __name__ == "__main__":
     # --env picks the starting defaults (the env's `train_defaults` in envs.REGISTRY); other flags still win
     args = tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:])))
-    check_args(args)
+    check_args(args)  # every script's sizes, intervals and noises (training.check_args); MADDPG adds none
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
 
     # TRY NOT TO MODIFY: seeding
@@ -330,26 +296,18 @@ if __name__ == "__main__":
     torch.backends.cudnn.deterministic = args.torch_deterministic
     torch.set_num_threads(args.torch_threads)
     rng = np.random.default_rng(args.seed)
-    if args.cuda and not torch.cuda.is_available():
-        raise SystemExit("--cuda: torch sees no CUDA device here (torch.cuda.is_available() is False)")
-    device = torch.device("cuda" if args.cuda else "cpu")  # networks, sampled batches and updates
+    device = torch_device(args.cuda)  # networks, sampled batches and updates (--cuda without CUDA: an error)
 
     # env setup
     env_options = dict(reward_mode=args.reward_mode, mpe_backend=args.mpe_backend, max_cycles=args.max_cycles,
                        scenario=args.scenario, action_mask=args.action_mask)
     envs = make_env(args.env, args.num_envs, **env_options)
     eval_envs = make_env(args.env, args.eval_episodes, **env_options)  # one evaluation episode per copy
-    if args.capture_video:  # one rendered copy; MPE renders through mpe2 itself
-        video_env = make_env(args.env, 1, **{**env_options, "mpe_backend": "mpe2"}, render_mode="rgb_array")
+    video_env = (make_env(args.env, 1, **{**env_options, "mpe_backend": "mpe2"}, render_mode="rgb_array")
+                 if args.capture_video else None)  # one rendered copy; MPE renders through mpe2 itself
     n_agents, layouts = envs.num_agents, envs.observation_layouts
     obs_slices, action_slices = slices_of(envs.observation_sizes), slices_of(envs.action_sizes)
     joint_action_size = sum(envs.action_sizes)
-    # the run folder is made only once the env exists, so a bad --env leaves nothing behind
-    writer = SummaryWriter(f"runs/{run_name}")
-    writer.add_text(
-        "hyperparameters",
-        "|param|value|\n|-|-|\n%s" % ("\n".join([f"|{key}|{value}|" for key, value in vars(args).items()])),
-    )
 
     def make_actor(j):
         return Actor(envs.observation_sizes[j], envs.action_sizes[j], args.hidden_dim, layouts[j],
@@ -378,13 +336,12 @@ if __name__ == "__main__":
             "actors": [actor.state_dict() for actor in actors], "qf": qf.state_dict(),
         })
 
-    binary_sizes = [int(np.prod(layout.image_shape)) if layout else 0 for layout in layouts]
-    rb = ReplayBuffer(args.buffer_size, envs.observation_sizes, binary_sizes, joint_action_size, n_agents,
-                      args.num_envs, device)
-    start_time = time.time()
-    recent_returns = deque(maxlen=100)
-    update_index, steps_since_update, next_log_step, next_eval_step = 0, 0, args.log_interval, args.eval_interval
-    next_checkpoint_step = args.checkpoint_interval
+    rb = ReplayBuffer.for_envs(args.buffer_size, envs, device)  # each observation once, tank images as bits
+    # TensorBoard (CleanRL's keys) and the terminal; the run folder is made only once the env and the networks
+    # exist, so a bad --env leaves nothing behind
+    log = RunLog(run_name, args, envs.agents)
+    evaluations, checkpoints = Every(args.eval_interval), Every(args.checkpoint_interval)
+    update_index, steps_since_update = 0, 0
 
     # TRY NOT TO MODIFY: start the game
     obs = envs.reset(seed=args.seed)
@@ -396,19 +353,14 @@ if __name__ == "__main__":
             actions = rng.uniform(-1.0, 1.0, size=(args.num_envs, joint_action_size)).astype(np.float32)
         else:
             with torch.no_grad():
-                actions = joint_actions_of(actors, torch.as_tensor(joint_obs, device=device), obs_slices)
+                obs_tensor = torch.as_tensor(joint_obs, device=device)  # every actor on its agent's observation
+                actions = torch.cat([actor(obs_tensor[:, s]) for actor, s in zip(actors, obs_slices)], 1)
                 actions = (actions + torch.randn_like(actions) * args.exploration_noise).clamp(-1.0, 1.0)
                 actions = actions.cpu().numpy()
 
         # TRY NOT TO MODIFY: execute the game and log data.
         next_obs, rewards, terminations, truncations, infos = envs.step([actions[:, s] for s in action_slices])
-        if "episodes" in infos:  # the mean of the episodes that ended at this step (one per env copy at most)
-            episodes = infos["episodes"]
-            recent_returns.extend(episodes.team_return)
-            writer.add_scalar("charts/episodic_return", episodes.team_return.mean(), global_step)
-            writer.add_scalar("charts/episodic_length", episodes.length.mean(), global_step)
-            for j, agent in enumerate(envs.agents):
-                writer.add_scalar(f"charts/episodic_return/{agent}", episodes.agent_returns[:, j].mean(), global_step)
+        log.episodes(infos, global_step)  # charts/episodic_return, _length: the episodes that ended at this step
 
         # TRY NOT TO MODIFY: save data to replay buffer: the executed actions (after any action mask) and
         # the real next observation (the last one of an episode that ended, not the next episode's first)
@@ -424,30 +376,14 @@ if __name__ == "__main__":
                 metrics = update(rb.sample(args.batch_size, rng), nets, obs_slices, action_slices, args, update_index)
                 update_index += 1
                 if update_index % 10 == 1:  # every 10th update from the first: small event files, smooth curves
-                    for key, values in metrics.items():
-                        writer.add_scalar(f"losses/{key}", values.mean().item(), global_step)
-                        for j, agent in enumerate(envs.agents):
-                            writer.add_scalar(f"losses/{key}/{agent}", values[j].item(), global_step)
-                    writer.add_scalar("charts/SPS", int(global_step / (time.time() - start_time)), global_step)
+                    log.losses(metrics, global_step)  # losses/{key}, per agent too, and charts/SPS
 
-        if args.eval_interval and steps_done >= next_eval_step:
-            next_eval_step += args.eval_interval
+        if evaluations(steps_done):  # eval/episodic_return of the deterministic policy (and a GIF, --capture-video)
             # the same start states at every evaluation (seed + 10,000), so evaluations compare policies only
-            eval_return = rollout(policy, eval_envs, seed=args.seed + 10_000).team_return.mean()
-            writer.add_scalar("eval/episodic_return", eval_return, global_step)
-            if args.capture_video:
-                frames = []
-                rollout(policy, video_env, seed=args.seed + 10_000, on_step=lambda env: frames.append(env.render()))
-                save_video(frames, f"runs/{run_name}/videos/step_{steps_done}.gif", writer, "eval/video", global_step)
-        if args.checkpoint_interval and steps_done >= next_checkpoint_step:
-            next_checkpoint_step += args.checkpoint_interval
-            os.makedirs(f"runs/{run_name}/checkpoints", exist_ok=True)
+            log.evaluation(policy, eval_envs, video_env, args.seed + 10_000, global_step, steps_done)
+        if checkpoints(steps_done):
             save_model(f"runs/{run_name}/checkpoints/step_{steps_done}.cleanrl_model")
-        if steps_done >= next_log_step:
-            next_log_step += args.log_interval
-            recent = np.mean(recent_returns) if recent_returns else float("nan")
-            print(f"step {steps_done:>9,}/{args.total_timesteps:,}  "
-                  f"SPS {int(global_step / (time.time() - start_time)):>6}  return(last 100 ep) {recent:9.2f}", flush=True)
+        log.progress(steps_done, global_step)  # a line on the terminal every --log-interval env steps
 
     if args.save_model:
         model_path = f"runs/{run_name}/{args.exp_name}.cleanrl_model"
@@ -456,4 +392,4 @@ if __name__ == "__main__":
 
     envs.close()
     eval_envs.close()
-    writer.close()
+    log.close()

@@ -1,0 +1,135 @@
+"""The bookkeeping of a training run that the five algorithm scripts share and that is not their algorithm.
+
+The scripts import it as they import the replay buffer; what they hold themselves is the algorithm
+(networks, target, update) and the loop that calls it. Here:
+
+- :func:`check_args`: the clear error for an argument out of its range (``--batch-size must be positive``);
+- :func:`torch_device`: the device of ``--cuda``, an error where there is none;
+- :class:`Every`: "every N env steps" for the evaluations and checkpoints (0: never);
+- :class:`RunLog`: the run's TensorBoard writer (``runs/{run_name}``, CleanRL's keys) and the one-line
+  progress summaries on the terminal.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+import torch
+from torch.utils.tensorboard import SummaryWriter
+
+from cleanrl_marl.envs import VecEnv
+from cleanrl_marl.evaluation import rollout, save_video
+
+
+# the ranges of the arguments every script has; a script names its algorithm's own
+POSITIVE = ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_dim", "encoder_width",
+            "train_frequency", "eval_episodes")
+NON_NEGATIVE = ("learning_starts", "eval_interval", "actor_regularization", "checkpoint_interval", "exploration_noise")
+
+
+def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[str] = (), unit: Iterable[str] = ()) -> None:
+    """Raise ``ValueError`` naming the flag (``--batch-size must be positive, got 0``) for the first field of
+    ``args`` out of its range: <= 0 in :data:`POSITIVE` or ``positive``, < 0 in :data:`NON_NEGATIVE` or
+    ``non_negative``, outside [0, 1] in ``unit``."""
+    for name in (*POSITIVE, *positive):
+        if getattr(args, name) <= 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
+    for name in (*NON_NEGATIVE, *non_negative):
+        if getattr(args, name) < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
+    for name in unit:
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            raise ValueError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(args, name)}")
+
+
+def torch_device(cuda: bool) -> torch.device:
+    """The CUDA device for ``--cuda`` (an error where torch sees none), else the CPU."""
+    if cuda and not torch.cuda.is_available():
+        raise SystemExit("--cuda: torch sees no CUDA device here (torch.cuda.is_available() is False)")
+    return torch.device("cuda" if cuda else "cpu")
+
+
+class Every:
+    """Calling it with the env steps done says whether the next multiple of ``interval`` was reached (once
+    per multiple); with ``interval`` 0 it never is."""
+
+    def __init__(self, interval: int) -> None:
+        self.interval, self.next_step = interval, interval
+
+    def __call__(self, steps_done: int) -> bool:
+        if not self.interval or steps_done < self.next_step:
+            return False
+        self.next_step += self.interval
+        return True
+
+
+class RunLog:
+    """A training run's TensorBoard events in ``runs/{run_name}`` and its progress lines on the terminal.
+
+    Made with the run's ``Args`` (written as the ``hyperparameters`` text) and the env's agent names (the
+    per-agent keys). The clock of ``charts/SPS`` starts when it is made.
+    """
+
+    def __init__(self, run_name: str, args: Any, agents: Sequence[str]) -> None:
+        self.run_name, self.agents = run_name, list(agents)
+        self.total_timesteps, self.log_interval, self.next_log_step = args.total_timesteps, args.log_interval, args.log_interval
+        self.writer = SummaryWriter(f"runs/{run_name}")
+        self.writer.add_text(
+            "hyperparameters",
+            "|param|value|\n|-|-|\n%s" % ("\n".join([f"|{key}|{value}|" for key, value in vars(args).items()])),
+        )
+        self.start_time, self.recent_returns = time.time(), deque(maxlen=100)
+
+    def sps(self, global_step: int) -> int:
+        """Env steps per second since the log was made."""
+        return int(global_step / (time.time() - self.start_time))
+
+    def episodes(self, infos: Mapping[str, Any], global_step: int) -> None:
+        """``charts/episodic_return`` (the team return, docs/envs.md), ``charts/episodic_length`` and
+        ``charts/episodic_return/{agent}``: the mean of the episodes that ended at this step (one per env
+        copy at most), where any did."""
+        if "episodes" not in infos:
+            return
+        episodes = infos["episodes"]
+        self.recent_returns.extend(episodes.team_return)
+        self.writer.add_scalar("charts/episodic_return", episodes.team_return.mean(), global_step)
+        self.writer.add_scalar("charts/episodic_length", episodes.length.mean(), global_step)
+        for j, agent in enumerate(self.agents):
+            self.writer.add_scalar(f"charts/episodic_return/{agent}", episodes.agent_returns[:, j].mean(), global_step)
+
+    def losses(self, metrics: Mapping[str, torch.Tensor], global_step: int) -> None:
+        """An update's per-agent ``metrics`` (n_agents,) as ``losses/{key}`` (their mean) and
+        ``losses/{key}/{agent}``, and ``charts/SPS``."""
+        for key, values in metrics.items():
+            self.writer.add_scalar(f"losses/{key}", values.mean().item(), global_step)
+            for j, agent in enumerate(self.agents):
+                self.writer.add_scalar(f"losses/{key}/{agent}", values[j].item(), global_step)
+        self.writer.add_scalar("charts/SPS", self.sps(global_step), global_step)
+
+    def evaluation(self, policy: Callable, eval_envs: VecEnv, video_env: VecEnv | None, seed: int,
+                   global_step: int, steps_done: int) -> None:
+        """``eval/episodic_return``: the mean team return of one episode of ``policy`` in each copy of
+        ``eval_envs``, reset with ``seed``; with a ``video_env``, one episode there from the same seed as
+        ``runs/{run_name}/videos/step_{steps_done}.gif`` and ``eval/video``."""
+        self.writer.add_scalar("eval/episodic_return", rollout(policy, eval_envs, seed=seed).team_return.mean(),
+                               global_step)
+        if video_env is not None:
+            frames = []
+            rollout(policy, video_env, seed=seed, on_step=lambda env: frames.append(env.render()))
+            save_video(frames, f"runs/{self.run_name}/videos/step_{steps_done}.gif", self.writer, "eval/video",
+                       global_step)
+
+    def progress(self, steps_done: int, global_step: int) -> None:
+        """Every ``--log-interval`` env steps, one terminal line: steps, SPS, the mean return of the last 100 episodes."""
+        if steps_done < self.next_log_step:
+            return
+        self.next_log_step += self.log_interval
+        recent = np.mean(self.recent_returns) if self.recent_returns else float("nan")
+        print(f"step {steps_done:>9,}/{self.total_timesteps:,}  "
+              f"SPS {self.sps(global_step):>6}  return(last 100 ep) {recent:9.2f}", flush=True)
+
+    def close(self) -> None:
+        self.writer.close()
