@@ -158,7 +158,8 @@ class Backend(Protocol):
         """Step every copy with env-scaled actions; reset the copies that ended.
 
         Returns (observations, rewards, terminations, truncations, real_next_observations,
-        executed_actions, outcomes): outcomes maps a finished copy's index to its outcome info.
+        executed_actions, outcomes): executed_actions None where the envs carried the actions out as
+        given, else the env-scaled actions carried out; outcomes maps a finished copy's index to its outcome info.
         """
         ...
 
@@ -207,16 +208,15 @@ class VecEnv:
     ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every copy with per-agent actions in [-1, 1]; finished copies are reset."""
         self._check_actions(actions)
-        env_actions = [low + (a + 1.0) * half for a, low, half in zip(actions, self.action_lows, self._half_ranges)]
         observations, rewards, terminations, truncations, real_next, executed, outcomes = self._backend.step(
-            env_actions
+            self._to_env(actions)
         )
         self._episode_returns += rewards
         self._episode_lengths += 1
         infos: dict[str, Any] = {
             "real_next_observations": real_next,
-            # the backend hands back the same list when nothing (no mask) changed the actions
-            "executed_actions": actions if executed is env_actions else self._to_unit(executed),
+            # None from the backend: nothing (no mask) changed the actions
+            "executed_actions": actions if executed is None else self._to_unit(executed),
         }
         done = np.all(terminations | truncations, axis=1)
         if done.any():
@@ -251,6 +251,13 @@ class VecEnv:
     def close(self) -> None:
         """Release the envs' resources."""
         self._backend.close()
+
+    # An action's one change of form on its way in: [-1, 1] (the actors' tanh) -> the env's bounds. An
+    # action that the env changed (the tank mask) comes back the other way. The tank's bounds are
+    # [-1, 1] already, yet the rescaling stays: low + (a + 1) * half rounds (float32) to a value the
+    # runs so far were made with, and a and its round trip can differ in the last bits.
+    def _to_env(self, actions: list[np.ndarray]) -> list[np.ndarray]:
+        return [low + (a + 1.0) * half for a, low, half in zip(actions, self.action_lows, self._half_ranges)]
 
     def _to_unit(self, env_actions: list[np.ndarray]) -> list[np.ndarray]:
         return [((a - low) / half - 1.0).astype(np.float32)
@@ -310,7 +317,7 @@ class BatchedMPEBackend:
             real_next = [obs.copy() for obs in observations]
             self.batch.reset_envs(truncated)
             observations = self.batch.observations()
-        return observations, rewards, terminations, truncations, real_next, actions, {}
+        return observations, rewards, terminations, truncations, real_next, None, {}
 
     def render(self, index: int) -> Any:
         raise ValueError("the batched MPE backend draws nothing: make the env with mpe_backend='mpe2' to render")
@@ -364,7 +371,7 @@ class PettingZooBackend:
         rewards = np.zeros((n, m), dtype=np.float32)
         terminations = np.zeros((n, m), dtype=bool)
         truncations = np.zeros((n, m), dtype=bool)
-        executed = actions  # copied when an env reports an action it changed
+        executed = None  # the actions, copied when an env reports an action it carried out (the tank mask)
         real_next_dicts, first_obs_of_reset, outcomes = [], {}, {}
         for k, env in enumerate(self._envs):
             live = env.agents
@@ -372,7 +379,7 @@ class PettingZooBackend:
             obs, rew, term, trunc, infos = env.step(step_actions)
             for j, agent in enumerate(self.agents):
                 if "executed_action" in infos.get(agent, ()):
-                    if executed is actions:
+                    if executed is None:
                         executed = [a.copy() for a in actions]
                     executed[j][k] = infos[agent]["executed_action"]
                 rewards[k, j] = rew.get(agent, 0.0)
