@@ -15,29 +15,25 @@ Everything is tile based. One call of :meth:`Game.step` is one environment step:
 5. the step counter advances and the outcome is checked.
 
 The game keeps, besides the unit objects, padded binary occupancy layers as each team
-sees them (``views``), which the observations slice (see :mod:`tank.observation`).
+sees them (``views``), which the observations slice; :class:`tank.observation.ViewUpkeep`
+keeps them in step with the game.
 
 Copies (``copy.deepcopy``, pickle) must step exactly like the original, so no attribute
 is a numpy view of another: a copy would turn the view into an array of its own and the
-two would drift apart. Flat or partial views are made where they are used, never stored
-(``views.ravel()``, not ``reshape(-1)``: on a C-contiguous array both return a view, and
-ravel is about four times cheaper, which counts in code that runs every step).
+two would drift apart.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .observation import ViewUpkeep
 from .scenario import BRICK, EMPTY, STONE, TEAM_NAMES, Scenario
 
 UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
 ROW_STEP = (-1, 0, 1, 0)  # per facing
 COL_STEP = (0, 1, 0, -1)
 DEAD_ZONE = 0.3
-
-# channels of Game.views[team]: stone, brick, friendly units, enemy units, friendly bullets, enemy bullets
-STONE_LAYER, BRICK_LAYER, UNIT_LAYER, BULLET_LAYER = 0, 1, 2, 4  # unit/bullet layers: + 0 friendly, + 1 enemy
-N_LAYERS = 6
 
 
 def action_direction(move_x: float, move_y: float) -> int | None:
@@ -134,11 +130,7 @@ class Game:
         speeds = {min(scenario.tank_type(team).bullet_speed, self._longest_flight) for team in self.teams_present}
         self._bullet_speed = speeds.pop() if len(speeds) == 1 else 0  # sub-steps per step when all tanks agree
         self._base_tiles = {where for where in scenario.bases if where is not None}
-        self._padded_width = self.width + 2 * pad
-        size = (self.height + 2 * pad) * self._padded_width  # cells per layer
-        # flat offsets of team t's (unit or bullet) layer in (red view, blue view) of views.ravel()
-        self._unit_offsets = [((UNIT_LAYER + t) * size, (N_LAYERS + UNIT_LAYER + 1 - t) * size) for t in (0, 1)]
-        self._bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
+        self._view_upkeep = ViewUpkeep(scenario, pad)
         self._tank_teams = [team for team in (0, 1) for _ in scenario.spawns[team]]  # team of tanks[i]
         self._start = self._start_map()
         # distance (tiles) from every tile to every point candidate: Manhattan, or the path around
@@ -158,14 +150,14 @@ class Game:
         self.winner: int | None = None  # team id, -1 for a draw, None while undecided
         self.end_reason: str | None = None  # "tanks_destroyed", "base_destroyed", "time_up"; None while it runs
         self.over = False
-        terrain, blocked, tank_at, views, mask_table = self._start  # copied: the game changes them
+        terrain, blocked, tank_at, mask_table = self._start  # copied: the game changes them
         # Hot per-tile lookups use nested python lists: reading one element of a list is several
         # times faster than of a numpy array. ``terrain_rows`` ([row][col]) is the map's one
         # record of walls; ``terrain`` is a numpy copy of it, built on request.
         self.terrain_rows = terrain.tolist()
         self.blocked = [row[:] for row in blocked]
         self.tank_at = [row[:] for row in tank_at]
-        self.views = views.copy()
+        self.views = self._view_upkeep.reset()
         self._mask_table = mask_table.copy()
         self._blocked_table = (1 - mask_table).astype(np.float32)  # the same, inverted, as observations show it
 
@@ -185,7 +177,6 @@ class Game:
         self._base_lost = [False, False]
         self.tank_destroyed = False  # a tank was destroyed during the last step
         self.bullets: list[Bullet] = []
-        self._bullet_cells: list[tuple[int, int]] = []
         n_active = self.rules.active_points
         chosen = rng.choice(len(sc.point_candidates), size=n_active, replace=False) if n_active else []
         self.points: list[tuple[int, int]] = [sc.point_candidates[i] for i in chosen]
@@ -194,31 +185,22 @@ class Game:
 
     def _start_map(self) -> tuple:
         """The map at the start of every episode (it depends on the scenario only), built once:
-        (terrain, blocked, tank_at, views, move-mask table)."""
-        sc, p = self.scenario, self.pad
+        (terrain, blocked, tank_at, move-mask table)."""
+        sc = self.scenario
         terrain = sc.terrain.copy()
         tank_at = [[-1] * self.width for _ in range(self.height)]  # tank index or -1, [row][col]
         # blocked: off-map, brick, stone or a live base, [row + 1][col + 1] (padded by one tile)
         edge = [1] * (self.width + 2)
         blocked = [edge] + [[1] + [int(v != EMPTY) for v in row] + [1] for row in terrain.tolist()] + [list(edge)]
-        views = np.zeros((2, N_LAYERS, self.height + 2 * p, self.width + 2 * p), dtype=np.float32)
-        views[:, STONE_LAYER] = 1.0  # off the map counts as stone
-        views[:, STONE_LAYER, p:-p, p:-p] = terrain == STONE
-        views[:, BRICK_LAYER, p:-p, p:-p] = terrain == BRICK
-        index = 0
-        for team in (0, 1):
-            for r, c in sc.spawns[team]:
-                tank_at[r][c] = index
-                index += 1
-                _mark(views, UNIT_LAYER, team, r + p, c + p, 1.0)
-        for team, where in enumerate(sc.bases):
+        for index, (r, c) in enumerate(tile for team in (0, 1) for tile in sc.spawns[team]):
+            tank_at[r][c] = index
+        for where in sc.bases:
             if where is not None:
                 blocked[where[0] + 1][where[1] + 1] = 1
-                _mark(views, UNIT_LAYER, team, where[0] + p, where[1] + p, 1.0)
         # move masks of every tile (row * width + col), kept in step with ``blocked`` by _set_blocked
         b = np.array(blocked, dtype=np.int8)
         free = 1 - np.stack((b[:-2, 1:-1], b[1:-1, 2:], b[2:, 1:-1], b[1:-1, :-2]), axis=-1)  # up, right, down, left
-        return terrain, blocked, tank_at, views, free.reshape(-1, 4)
+        return terrain, blocked, tank_at, free.reshape(-1, 4)
 
     @property
     def terrain(self) -> np.ndarray:
@@ -326,7 +308,7 @@ class Game:
                 tank.move_wait -= 1
         if self.bullets or fired:
             self._fly_bullets(fired)
-            self._update_bullet_layers()
+            self._view_upkeep.draw_bullets(self.views, self.bullets)  # they move every step
         if self.tank_destroyed:
             self.live_tanks = [tank for tank in live if tank.alive]
             self._live_per_team = [sum(t.team == team for t in self.live_tanks) for team in (0, 1)]
@@ -349,7 +331,6 @@ class Game:
 
     def _move(self, live: list[Tank], actions: list) -> None:
         claims: dict[tuple[int, int], list[Tank]] = {}  # tile -> the tanks that want it
-        flat, width, p = self.views.ravel(), self._padded_width, self.pad  # one int index per cell write
         for tank in live:
             move_x, move_y, _ = actions[tank.index]
             direction = action_direction(move_x, move_y)
@@ -368,11 +349,7 @@ class Game:
             tank = claimants[0] if len(claimants) == 1 else claimants[int(self.rng.integers(len(claimants)))]
             self.tank_at[tank.row][tank.col] = -1
             self.tank_at[r][c] = tank.index
-            # move the unit mark in both views (what _mark does, inline: most steps move every tank)
-            red, blue = self._unit_offsets[tank.team]
-            old, new = (tank.row + p) * width + tank.col + p, (r + p) * width + c + p
-            flat[red + old] = flat[blue + old] = 0.0
-            flat[red + new] = flat[blue + new] = 1.0
+            self._view_upkeep.move_unit(self.views, tank.team, tank.row, tank.col, r, c)
             tank.row, tank.col = r, c
             tank.move_wait = tank.unit.move_interval
 
@@ -438,21 +415,21 @@ class Game:
 
     def _clear_wrecks(self) -> None:
         """Remove the bricks, tanks and bases destroyed in the last sub-step from the map."""
-        p = self.pad
+        upkeep = self._view_upkeep
         for r, c in self._wrecks:
             if self.terrain_rows[r][c] == BRICK:
                 self.terrain_rows[r][c] = EMPTY
                 self._set_blocked(r, c, 0)
-                self.views[:, BRICK_LAYER, r + p, c + p] = 0.0
+                upkeep.clear_brick(self.views, r, c)
             elif self.tank_at[r][c] >= 0:
                 tank = self.tanks[self.tank_at[r][c]]
                 self.tank_at[r][c] = -1
-                _mark(self.views, UNIT_LAYER, tank.team, r + p, c + p, 0.0)
+                upkeep.clear_unit(self.views, tank.team, r, c)
             else:
                 for base in self.bases:
                     if base.row == r and base.col == c:
                         self._set_blocked(r, c, 0)  # the ruin is passable
-                        _mark(self.views, UNIT_LAYER, base.team, r + p, c + p, 0.0)
+                        upkeep.clear_unit(self.views, base.team, r, c)
         self._wrecks = []
 
     @staticmethod
@@ -521,20 +498,6 @@ class Game:
             if enemy:
                 self._rewards[b.owner] += self.rules.reward_base_destroyed
 
-    def _update_bullet_layers(self) -> None:
-        # bullets move every step, so their layers are redrawn (inline: this runs every step)
-        # cells are flat indices of (red view, blue view) in views.ravel()
-        flat, p, width, offsets = self.views.ravel(), self.pad, self._padded_width, self._bullet_offsets
-        for red_cell, blue_cell in self._bullet_cells:
-            flat[red_cell] = flat[blue_cell] = 0.0
-        cells = []
-        for b in self.bullets:
-            red, blue = offsets[b.team]
-            cell = (b.row + p) * width + b.col + p
-            flat[red + cell] = flat[blue + cell] = 1.0
-            cells.append((red + cell, blue + cell))
-        self._bullet_cells = cells
-
     def _loss_reason(self, team: int) -> str | None:
         """Why ``team`` has lost ("base_destroyed" or "tanks_destroyed"), None if it has not."""
         rules = self.rules
@@ -597,13 +560,6 @@ def _path_distances(scenario: Scenario, point: tuple[int, int]) -> np.ndarray:
                     ring.append((nr, nc))
         frontier = ring
     return np.array(distance, dtype=np.int64)
-
-
-def _mark(views: np.ndarray, layer: int, team: int, row: int, col: int, value: float) -> None:
-    """Set padded cell (row, col) of ``team``'s unit or bullet ``layer`` in both teams' views
-    (friendly channels first in each team's own view)."""
-    views[0, layer + team, row, col] = value
-    views[1, layer + 1 - team, row, col] = value
 
 
 def masked_move(move_x: float, move_y: float, free) -> tuple[float, float]:

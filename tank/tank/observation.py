@@ -16,11 +16,14 @@ An observation is one flat float32 vector ``[unit features..., image...]``:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .game import N_LAYERS, Game
-from .scenario import Scenario
+from .scenario import BRICK, STONE, Scenario
+
+if TYPE_CHECKING:  # game.py imports this module (ViewUpkeep)
+    from .game import Bullet, Game
 
 FEATURE_NAMES = (
     "alive", "hp", "row", "col", "rel_row", "rel_col",
@@ -35,6 +38,88 @@ WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH
 _ROWS_CACHE_SIZE = 4096  # slot-row arrays kept per builder, one per (observers, point orders)
 _ONE_HOT = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))  # per facing
+# channels of Game.views[team] (IMAGE_CHANNELS): stone, brick, friendly units, enemy units, friendly bullets,
+# enemy bullets; the unit and bullet layers of team t are + 0 in its own view, + 1 in the other team's
+STONE_LAYER, BRICK_LAYER, UNIT_LAYER, BULLET_LAYER = 0, 1, 2, 4
+N_LAYERS = len(IMAGE_CHANNELS)
+
+
+class ViewUpkeep:
+    """Keeps ``Game.views`` in step with the game: the game says what moved or fell, this writes it.
+
+    ``Game.views`` is float32 (2, N_LAYERS, height + 2 pad, width + 2 pad): ``views[t]`` the layers
+    as team ``t`` sees them (friendly channels first, so no observation reorders channels), padded by
+    ``pad`` (half the observation window) so that a window centred on any tile is a plain slice.
+
+    The views array is the game's, passed to every call: an object that kept it, or a flat view of it,
+    would be copied (``copy.deepcopy``, pickle) as an array of its own and drift apart from the game's.
+    Flat views are made where they are written (``views.ravel()``, not ``reshape(-1)``: on a C-contiguous
+    array both return a view, and ravel is about four times cheaper, which counts in code that runs every
+    step); a cell is written as one int index of the flat array.
+    """
+
+    def __init__(self, scenario: Scenario, pad: int):
+        self.scenario, self.pad = scenario, pad
+        self.padded_width = scenario.width + 2 * pad
+        size = (scenario.height + 2 * pad) * self.padded_width  # cells per layer
+        # flat offsets of team t's (unit or bullet) layer in (red view, blue view) of views.ravel()
+        self.unit_offsets = [((UNIT_LAYER + t) * size, (N_LAYERS + UNIT_LAYER + 1 - t) * size) for t in (0, 1)]
+        self.bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
+        self._start = self._start_views()  # the views at every episode's start, built once
+        self.bullet_cells: list[tuple[int, int]] = []  # the flat cells the bullets were drawn on
+
+    def _start_views(self) -> np.ndarray:
+        sc, p = self.scenario, self.pad
+        views = np.zeros((2, N_LAYERS, sc.height + 2 * p, sc.width + 2 * p), dtype=np.float32)
+        views[:, STONE_LAYER] = 1.0  # off the map counts as stone
+        views[:, STONE_LAYER, p:-p, p:-p] = sc.terrain == STONE
+        views[:, BRICK_LAYER, p:-p, p:-p] = sc.terrain == BRICK
+        for team in (0, 1):
+            for r, c in sc.spawns[team]:
+                self._mark_unit(views, team, r, c, 1.0)
+        for team, where in enumerate(sc.bases):
+            if where is not None:
+                self._mark_unit(views, team, where[0], where[1], 1.0)
+        return views
+
+    def reset(self) -> np.ndarray:
+        """A new views array: the map, the tanks at their spawns and the bases, no bullets."""
+        self.bullet_cells = []
+        return self._start.copy()
+
+    def _mark_unit(self, views: np.ndarray, team: int, row: int, col: int, value: float) -> None:
+        p = self.pad
+        views[0, UNIT_LAYER + team, row + p, col + p] = value
+        views[1, UNIT_LAYER + 1 - team, row + p, col + p] = value
+
+    def move_unit(self, views: np.ndarray, team: int, row: int, col: int, new_row: int, new_col: int) -> None:
+        """``team``'s tank moved from tile (row, col) to (new_row, new_col): its mark in both views."""
+        flat, width, p = views.ravel(), self.padded_width, self.pad
+        red, blue = self.unit_offsets[team]
+        old, new = (row + p) * width + col + p, (new_row + p) * width + new_col + p
+        flat[red + old] = flat[blue + old] = 0.0
+        flat[red + new] = flat[blue + new] = 1.0
+
+    def clear_unit(self, views: np.ndarray, team: int, row: int, col: int) -> None:
+        """``team``'s tank or base on tile (row, col) was destroyed."""
+        self._mark_unit(views, team, row, col, 0.0)
+
+    def clear_brick(self, views: np.ndarray, row: int, col: int) -> None:
+        """The brick on tile (row, col) was shot away."""
+        views[:, BRICK_LAYER, row + self.pad, col + self.pad] = 0.0
+
+    def draw_bullets(self, views: np.ndarray, bullets: list[Bullet]) -> None:
+        """The bullet layers redrawn: the last cells cleared, every live bullet's tile marked."""
+        flat, p, width, offsets = views.ravel(), self.pad, self.padded_width, self.bullet_offsets
+        for red_cell, blue_cell in self.bullet_cells:
+            flat[red_cell] = flat[blue_cell] = 0.0
+        cells = []
+        for b in bullets:
+            red, blue = offsets[b.team]
+            cell = (b.row + p) * width + b.col + p
+            flat[red + cell] = flat[blue + cell] = 1.0
+            cells.append((red + cell, blue + cell))
+        self.bullet_cells = cells
 
 
 @dataclass(frozen=True)
