@@ -5,6 +5,7 @@ import pytest
 import torch
 
 from cleanrl_marl.buffers import ReplayBuffer
+from cleanrl_marl.envs import make_env
 
 
 def test_replay_buffer_wraps_around_and_samples_agent_first():
@@ -56,3 +57,14 @@ def test_replay_buffer_stores_images_as_bits_and_each_observation_once():
 def test_replay_buffer_too_large_for_the_ram_fails_at_once_with_advice():
     with pytest.raises(MemoryError, match="lower --buffer-size"):
         ReplayBuffer(10**12, [100], [0], joint_action_size=1, n_agents=1, num_envs=1, device="cpu")
+
+
+@pytest.mark.parametrize("env_id, binary", [("simple_speaker_listener", False), ("tank_scoring", True)])
+def test_the_buffer_of_an_env_stores_its_images_as_bits(env_id, binary):
+    envs = make_env(env_id, num_envs=2)
+    rb = ReplayBuffer.for_envs(10, envs, "cpu")
+    image_sizes = [int(np.prod(layout.image_shape)) if binary else 0 for layout in envs.observation_layouts]
+    assert rb.has_bits == binary and rb.num_envs == 2 and rb.actions.shape == (10, sum(envs.action_sizes))
+    assert rb.dense.shape[1] == sum(envs.observation_sizes) - sum(image_sizes)
+    assert rb.bits.shape[1] == sum(-(-size // 8) for size in image_sizes)
+    envs.close()

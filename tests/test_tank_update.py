@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from cleanrl_marl import m2atd3, maddpg, mastd3, matd3, mathd3
+from cleanrl_marl.buffers import encoder_inputs, slices_of
 from cleanrl_marl.envs import make_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -65,7 +66,7 @@ def test_encoder_inputs_give_the_plain_encodings(script, envs):
     actors = [script.Actor(sizes[j], 3, 16, layout, 8) for j in range(3)]
     obs = tank_obs(envs)
     slices = script.slices_of(sizes)
-    agent_inputs, critic_input = script.encoder_inputs(obs, slices, critics.encoder)
+    agent_inputs, critic_input = encoder_inputs(obs, slices, critics.encoder)
     units, images = critic_input
     assert images.shape == (3, 6, 6, 22, 22) and images[0].is_contiguous(memory_format=torch.channels_last)
     with torch.no_grad():
@@ -78,8 +79,8 @@ def test_encoder_inputs_give_the_plain_encodings(script, envs):
 
 def test_encoder_inputs_of_mpe_are_the_batch_itself():
     obs = torch.randn(4, 14)
-    slices = matd3.slices_of([3, 11])
-    agent_inputs, critic_input = matd3.encoder_inputs(obs, slices, torch.nn.Identity())
+    slices = slices_of([3, 11])
+    agent_inputs, critic_input = encoder_inputs(obs, slices, torch.nn.Identity())
     assert critic_input is obs
     assert [a.data_ptr() for a in agent_inputs] == [obs[:, s].data_ptr() for s in slices]
 
