@@ -30,7 +30,8 @@ POSITIVE = ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_
 NON_NEGATIVE = ("learning_starts", "eval_interval", "actor_regularization", "checkpoint_interval", "exploration_noise")
 
 
-def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[str] = (), unit: Iterable[str] = ()) -> None:
+def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[str] = (),
+               unit: Iterable[str] = ()) -> None:
     """Raise ``ValueError`` naming the flag (``--batch-size must be positive, got 0``) for the first field of
     ``args`` out of its range: <= 0 in :data:`POSITIVE` or ``positive``, < 0 in :data:`NON_NEGATIVE` or
     ``non_negative``, outside [0, 1] in ``unit``."""
@@ -75,7 +76,8 @@ class RunLog:
 
     def __init__(self, run_name: str, args: Any, agents: Sequence[str]) -> None:
         self.run_name, self.agents = run_name, list(agents)
-        self.total_timesteps, self.log_interval, self.next_log_step = args.total_timesteps, args.log_interval, args.log_interval
+        self.total_timesteps, self.log_interval = args.total_timesteps, args.log_interval
+        self.next_log_step = args.log_interval
         self.writer = SummaryWriter(f"runs/{run_name}")
         self.writer.add_text(
             "hyperparameters",
@@ -123,7 +125,8 @@ class RunLog:
                        global_step)
 
     def progress(self, steps_done: int, global_step: int) -> None:
-        """Every ``--log-interval`` env steps, one terminal line: steps, SPS, the mean return of the last 100 episodes."""
+        """Every ``--log-interval`` env steps, one terminal line: steps, SPS, the mean return of the last 100
+        episodes."""
         if steps_done < self.next_log_step:
             return
         self.next_log_step += self.log_interval
