@@ -195,12 +195,14 @@ def save_checkpoint(path: str | Path, algorithm: str, args: Any, envs: VecEnv, a
     ]
     critic_inputs = (torch.zeros(example_batch, sum(envs.observation_sizes)),
                      torch.zeros(envs.num_agents, example_batch, sum(envs.action_sizes)))
+    partial = Path(f"{path}.partial")  # written whole, then renamed: a pool reading the folder never sees half a file
     torch.save({
         "format": CHECKPOINT_FORMAT, "algorithm": algorithm, "args": dict(vars(args)), "agents": list(envs.agents),
         "observation_sizes": list(envs.observation_sizes), "action_sizes": list(envs.action_sizes),
         "state_dicts": {name: _to_cpu(value) for name, value in state_dicts.items()},
         "actor_programs": actor_programs, "critic_1_program": _exported(critic_1, critic_inputs, [0, 1]),
-    }, path)
+    }, partial)
+    os.replace(partial, path)
 
 
 def _to_cpu(value: Any) -> Any:
