@@ -32,7 +32,8 @@ import numpy as np
 REFERENCE = "mpe2 simple_spread_v4 (N=3)"
 OLD = "old: "  # name prefix of the reference version's envs
 # rows that the "x old" column compares with another row of the old version (the same rules)
-SAME_GAME_AS = {"tank scoring, paper's rules": "tank scoring (3 tanks)"}
+SAME_GAME_AS = {"tank scoring, paper's rules": "tank scoring (3 tanks)",
+                "tank battle, paper's rules (easy bot)": "tank battle (3 v 3 easy bot)"}
 
 
 def tank_envs(package, scenarios: Path | None = None) -> dict:
@@ -48,9 +49,12 @@ def tank_envs(package, scenarios: Path | None = None) -> dict:
         "tank battle (3 v 3 both teams agents)": lambda: battle.parallel_env(
             controlled_teams=("red", "blue"), **maps.get("battle", {})),
     }
-    paper_scoring = Path(str(package.__file__)).parent / "scenarios" / "scoring_paper.xlsx"
-    if scenarios is None and paper_scoring.is_file():  # the scoring map without the navigation rules
-        envs["tank scoring, paper's rules"] = lambda: scoring.parallel_env(scenario=paper_scoring)
+    shipped = Path(str(package.__file__)).parent / "scenarios"
+    if scenarios is None and (shipped / "scoring_paper.xlsx").is_file():  # the maps without the navigation rules
+        envs["tank scoring, paper's rules"] = lambda: scoring.parallel_env(scenario=shipped / "scoring_paper.xlsx")
+    if scenarios is None and (shipped / "battle_paper.xlsx").is_file():
+        envs["tank battle, paper's rules (easy bot)"] = lambda: battle.parallel_env(
+            scenario=shipped / "battle_paper.xlsx")
     return envs
 
 
