@@ -175,6 +175,8 @@ class Game:
             for team, where in enumerate(sc.bases)
             if where is not None
         ]
+        if self.rules.spawn_jitter:
+            self._jitter_starts(rng)
         self.live_tanks = list(self.tanks)  # read-only outside; rebuilt after a step in which a tank died
         self._live_per_team = [sum(t.team == team for t in self.tanks) for team in (0, 1)]
         self._base_lost = [False, False]
@@ -186,6 +188,23 @@ class Game:
         self._measure_point_distances()
         self._point_distance = [self._nearest_point_distance(t) for t in self.tanks]
         self._base_distance = [self.enemy_base_distance(t) for t in self.tanks]
+
+    def _jitter_starts(self, rng: np.random.Generator) -> None:
+        """Rule ``spawn_jitter``: each tank, in tank order, moves from its spawn cell to a tile drawn
+        uniformly among the tiles at most that far (Manhattan) that no wall, base or tank holds (its
+        own cell included), so the start states vary although the spawn cells are fixed."""
+        radius = self.rules.spawn_jitter
+        for tank in self.tanks:
+            r0, c0 = tank.row, tank.col
+            free = [(r, c)
+                    for r in range(max(0, r0 - radius), min(self.height, r0 + radius + 1))
+                    for c in range(max(0, c0 - radius), min(self.width, c0 + radius + 1))
+                    if abs(r - r0) + abs(c - c0) <= radius and not self.blocked[r + 1][c + 1]
+                    and self.tank_at[r][c] in (-1, tank.index)]
+            r, c = free[int(rng.integers(len(free)))]
+            self.tank_at[r0][c0], self.tank_at[r][c] = -1, tank.index
+            self._view_upkeep.move_unit(self.views, tank.team, r0, c0, r, c)
+            tank.row, tank.col = r, c
 
     def _start_map(self) -> tuple:
         """The map at the start of every episode (it depends on the scenario only), built once:

@@ -209,6 +209,10 @@ class Rules:
     friendly_fire: bool = _rule(False, "1: bullets damage own-team tanks and base (0: they are stopped harmlessly)")
     bullets_collide: bool = _rule(True, "1: bullets of opposing teams that meet destroy each other")
     shared_reward: bool = _rule(False, "1: every tank receives the sum of its team's rewards instead of its own")
+    spawn_jitter: int = _rule(
+        0, "each tank starts on a tile drawn at random among the free tiles at most this many tiles (Manhattan) "
+        "from its spawn cell; 0: on the cell", 0, MAX_MAP_SIZE,
+    )
     path_distance: bool = _rule(
         False, "1: a tank's distance to a point or the enemy base (shaping, nearest-first slots) is the shortest "
         "path around stone walls and bases; 0: the Manhattan distance"

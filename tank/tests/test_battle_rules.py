@@ -139,3 +139,36 @@ def test_the_keyboard_and_the_bot_still_steer_blue_by_the_map_when_its_view_is_m
     plain_env.reset(seed=0)
     plain, _ = build_controllers(plain_env, mode="bvb", seed=0)
     assert not any(isinstance(c, MapFrameController) for c in plain.values())
+
+
+def test_spawn_jitter_starts_tanks_near_their_spawns_on_free_tiles():
+    from tank.env import shipped_scenario
+    from tank.observation import UNIT_LAYER
+    from tank.scenario import EMPTY, load_scenario
+
+    scenario = load_scenario(shipped_scenario("battle.xlsx"))
+    assert scenario.rules.spawn_jitter == 0
+    spawns = [tile for team in (0, 1) for tile in scenario.spawns[team]]
+    env = battle_v0.parallel_env(scenario=scenario.replace_rules(spawn_jitter=2))
+    starts = []
+    for seed in range(30):
+        env.reset(seed=seed)
+        game, pad = env.game, env.game.pad
+        tiles = [(tank.row, tank.col) for tank in game.tanks]
+        starts.append(tiles)
+        assert len(set(tiles)) == len(tiles)
+        for (r, c), (r0, c0), tank in zip(tiles, spawns, game.tanks):
+            assert abs(r - r0) + abs(c - c0) <= 2
+            assert scenario.terrain[r, c] == EMPTY and (r, c) not in scenario.bases
+            assert game.tank_at[r][c] == tank.index
+        for team in (0, 1):  # the red view's unit layers mark exactly the team's tanks and base
+            marked = set(zip(*np.nonzero(game.views[0, UNIT_LAYER + team, pad:-pad, pad:-pad])))
+            expected = {(t.row, t.col) for t in game.tanks if t.team == team} | {scenario.bases[team]}
+            assert marked == expected
+    assert all(len({tiles[i] for tiles in starts}) > 1 for i in range(len(spawns)))  # the starts vary
+    env.reset(seed=3)
+    again = [(tank.row, tank.col) for tank in env.game.tanks]
+    assert again == starts[3]  # and repeat under a seed
+    plain = battle_v0.parallel_env()  # without the rule every tank starts on its spawn cell
+    plain.reset(seed=3)
+    assert [(tank.row, tank.col) for tank in plain.game.tanks] == spawns
