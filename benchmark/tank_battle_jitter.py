@@ -15,7 +15,8 @@ from __future__ import annotations
 import argparse
 
 from cleanrl_marl.envs import make_env
-from cleanrl_marl.evaluation import BOT_OPPONENTS, load_checkpoint, outcome_rates, rollout
+from cleanrl_marl.evaluation import load_checkpoint, outcome_rates, rollout
+from cleanrl_marl.opponents import BOT_OPPONENTS
 from tank.env import shipped_scenario
 from tank.scenario import load_scenario
 

@@ -109,10 +109,6 @@ def outcome_rates(outcomes: Sequence[Any]) -> dict[str, float] | None:
             "loss_rate": winners.count("blue") / n}
 
 
-BOT_OPPONENTS = ("bot:easy", "bot:hard")
-DEFAULT_OPPONENT = "bot:easy"  # who drives the other team when --opponent is not given (tank.battle_v0's bot)
-
-
 class Evaluation:
     """The scripts' periodic evaluation of the deterministic policy, logged to TensorBoard.
 
@@ -128,6 +124,8 @@ class Evaluation:
         self.envs = make_env(env_id, episodes, **env_options)
         self.bot_envs: dict[str, VecEnv | None] = {}
         if env_spec(env_id).opponents:
+            from cleanrl_marl.opponents import BOT_OPPONENTS, DEFAULT_OPPONENT  # tank ids only: tank is there
+
             training_opponent = env_options.get("opponent") or DEFAULT_OPPONENT
             for bot in BOT_OPPONENTS:
                 self.bot_envs[bot] = None if bot == training_opponent else make_env(

@@ -24,8 +24,10 @@ import numpy as np
 import torch
 
 from cleanrl_marl.evaluation import Checkpoint, load_checkpoint
+from tank.bots import DIFFICULTIES
 
-BOT_DIFFICULTIES = ("easy", "hard")  # tank.bots.DIFFICULTIES, without importing tank here
+BOT_OPPONENTS = tuple(f"bot:{difficulty}" for difficulty in DIFFICULTIES)
+DEFAULT_OPPONENT = "bot:easy"  # who drives blue without --opponent: tank.battle_v0's own bot
 CONTROLLED_TEAM, OPPONENT_TEAM = "red", "blue"
 
 
@@ -46,7 +48,7 @@ def parse_opponents(text: str) -> list[Opponent]:
     opponents = []
     for part in text.split(","):
         kind, _, value = part.strip().partition(":")
-        if kind == "bot" and value in BOT_DIFFICULTIES:
+        if kind == "bot" and value in DIFFICULTIES:
             opponents.append(Opponent(kind, value))
         elif kind == "pool" and value:
             if not Path(value).is_dir():
