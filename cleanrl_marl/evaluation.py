@@ -22,12 +22,10 @@ A checkpoint is a ``torch.save`` of plain values only, loaded with ``torch.load(
 from __future__ import annotations
 
 import argparse
-import contextlib
 import copy
 import io
 import os
 import pickle
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -282,25 +280,16 @@ def evaluate_checkpoint(path: str | Path, eval_episodes: int = 10, seed: int = 0
     policy = checkpoint.policy()
     if noise:
         policy = with_noise(policy, noise, np.random.default_rng(seed))
-    with _opponent_folder(opponent or checkpoint.args.get("opponent")) as opponent:
-        envs = make_eval_env(checkpoint, eval_episodes, env_id, **({"opponent": opponent} if opponent else {}))
-        try:
-            return rollout(policy, envs, seed=seed)
-        finally:
-            envs.close()
-
-
-@contextlib.contextmanager
-def _opponent_folder(opponent: str | None):
-    """``opponent``, with a checkpoint file turned into ``pool:`` a temporary folder that holds only it."""
-    if opponent is None or not opponent.endswith(".cleanrl_model"):
-        yield opponent
-        return
-    if not Path(opponent).is_file():
-        raise FileNotFoundError(f"--opponent {opponent}: no checkpoint there")
-    with tempfile.TemporaryDirectory() as folder:
-        os.symlink(Path(opponent).resolve(), Path(folder) / Path(opponent).name)
-        yield f"pool:{folder}"
+    opponent = opponent or checkpoint.args.get("opponent")
+    if opponent is not None and opponent.endswith(".cleanrl_model"):  # one frozen team: a pool of one
+        if not Path(opponent).is_file():
+            raise FileNotFoundError(f"--opponent {opponent}: no checkpoint there")
+        opponent = f"pool:{opponent}"
+    envs = make_eval_env(checkpoint, eval_episodes, env_id, **({"opponent": opponent} if opponent else {}))
+    try:
+        return rollout(policy, envs, seed=seed)
+    finally:
+        envs.close()
 
 
 def main(argv: list[str] | None = None) -> None:

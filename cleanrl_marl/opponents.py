@@ -3,6 +3,7 @@
     --opponent bot:easy             the env's scripted bot, easy (tank_battle's default)
     --opponent bot:hard             the hard bot
     --opponent pool:DIR             a team from the checkpoints in DIR, a random one each episode
+                                    (pool:FILE.cleanrl_model: always that one)
     --opponent bot:easy,bot:hard    several: the env copies take them in turn (copy k plays the
                                     (k mod n)-th), so a run trains against a mix
 
@@ -51,7 +52,7 @@ def parse_opponents(text: str) -> list[Opponent]:
         if kind == "bot" and value in DIFFICULTIES:
             opponents.append(Opponent(kind, value))
         elif kind == "pool" and value:
-            if not Path(value).is_dir():
+            if not Path(value).exists():
                 raise ValueError(f"--opponent {text!r}: pool folder {value!r} does not exist")
             opponents.append(Opponent(kind, value))
         else:
@@ -61,7 +62,8 @@ def parse_opponents(text: str) -> list[Opponent]:
 
 
 class CheckpointPool:
-    """The frozen teams in a folder: every ``*.cleanrl_model`` in it (and below), loaded weights-only.
+    """The frozen teams in a folder: every ``*.cleanrl_model`` in it (and below), loaded weights-only
+    (``folder`` may also be one checkpoint file: a pool of one).
 
     ``draw(rng)`` looks at the folder again when its files changed and returns one team's actors,
     uniformly at random. Each checkpoint must have been trained on ``env_id`` with ``team_size``
@@ -79,13 +81,13 @@ class CheckpointPool:
 
     def refresh(self) -> None:
         """Load the checkpoints that appeared (or changed) since the last look; forget removed ones."""
-        files = sorted(self.folder.rglob("*.cleanrl_model"))
+        files = [self.folder] if self.folder.is_file() else sorted(self.folder.rglob("*.cleanrl_model"))
         seen = frozenset((str(path), path.stat().st_mtime) for path in files)
         if seen == self._seen:
             return
         new = {path for path, _ in seen - self._seen}
-        self._seen = seen
-        self._teams = {path: actors for path, actors in self._teams.items() if path in set(files)}
+        self._seen, present = seen, set(files)
+        self._teams = {path: actors for path, actors in self._teams.items() if path in present}
         for name in sorted(new):
             path = Path(name)
             self._teams[path] = self._checked(path, load_checkpoint(path))
