@@ -440,6 +440,7 @@ def make_env(
     scenario: str | None = None,
     action_mask: bool = True,
     opponent: str | None = None,
+    own_checkpoints: str | None = None,
     **env_kwargs: Any,
 ) -> VecEnv:
     """Make ``num_envs`` copies of the task ``env_id`` (not yet reset: call ``reset(seed)``).
@@ -457,7 +458,9 @@ def make_env(
             mask changed come back in ``infos["executed_actions"]``.
         opponent: for ids with an opponent team (tank_battle), who drives it: ``bot:easy``, ``bot:hard``,
             ``pool:DIR`` (frozen checkpoints), or several separated by commas, taken by the copies in
-            turn (:mod:`cleanrl_marl.opponents`); ``None`` keeps the env's own (the easy bot).
+            turn, or a curriculum of such stages (``"bot:easy bot:hard@60000"``,
+            :mod:`cleanrl_marl.opponents`); ``None`` keeps the env's own (the easy bot).
+        own_checkpoints: the folder that ``pool:self`` names (a training run's own checkpoints).
         env_kwargs: passed to the task's ``parallel_env`` (or to the batched task).
     """
     spec = env_spec(env_id)
@@ -486,8 +489,8 @@ def make_env(
         if opponent is not None:
             if not spec.opponents:
                 raise ValueError(f"env {env_id!r} has no opponent team to choose (--opponent is for tank_battle)")
-            from cleanrl_marl.opponents import opponent_env_makers, parse_opponents  # torch: only when asked
+            from cleanrl_marl.opponents import opponent_env_makers  # torch: only when asked
 
-            makers = opponent_env_makers(parse_opponents(opponent), module.parallel_env, env_id, kwargs)
+            makers = opponent_env_makers(opponent, num_envs, module.parallel_env, env_id, kwargs, own_checkpoints)
         backend = PettingZooBackend(env_id, [makers[k % len(makers)] for k in range(num_envs)])
     return VecEnv(backend, num_envs, reward_mode or spec.reward_mode)

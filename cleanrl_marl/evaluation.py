@@ -113,29 +113,36 @@ class Evaluation:
     ``eval/episodic_return``: the mean team return of ``episodes`` episodes (one per env copy) of the
     training env, from the same start states at every evaluation (``seed``), so evaluations compare
     policies only. Where the env has an opponent team (tank battle), also the win, draw and loss rates
-    against the training opponent (``eval/win_rate`` ...) and against each scripted bot
-    (``eval/bot_easy/win_rate`` ..., a bot that is the training opponent is not played twice).
+    against the training opponent (``eval/win_rate`` ...; in a curriculum, the stage's at that step)
+    and against each scripted bot (``eval/bot_easy/win_rate`` ..., a bot that is the training
+    opponent is not played twice). Each opponent's envs are made when first played.
     """
 
     def __init__(self, env_id: str, episodes: int, seed: int, **env_options: Any):
-        self.seed = seed
-        self.envs = make_env(env_id, episodes, **env_options)
-        self.bot_envs: dict[str, VecEnv | None] = {}
+        self.env_id, self.episodes, self.seed, self.env_options = env_id, episodes, seed, env_options
+        self.stages: list[tuple[int, str | None]] = [(0, env_options.get("opponent"))]
+        self.bots: tuple[str, ...] = ()
         if env_spec(env_id).opponents:
-            from cleanrl_marl.opponents import BOT_OPPONENTS, DEFAULT_OPPONENT  # tank ids only: tank is there
+            from cleanrl_marl.opponents import BOT_OPPONENTS, DEFAULT_OPPONENT, parse_schedule  # tank ids only
 
-            training_opponent = env_options.get("opponent") or DEFAULT_OPPONENT
-            for bot in BOT_OPPONENTS:
-                self.bot_envs[bot] = None if bot == training_opponent else make_env(
-                    env_id, episodes, **{**env_options, "opponent": bot})
+            schedule = parse_schedule(env_options.get("opponent") or DEFAULT_OPPONENT)
+            self.stages, self.bots = [(stage.start, str(stage)) for stage in schedule], BOT_OPPONENTS
+        self.envs: dict[str | None, VecEnv] = {}  # by opponent
+
+    def _envs(self, opponent: str | None) -> VecEnv:
+        if opponent not in self.envs:
+            options = {**self.env_options, "opponent": opponent} if opponent else self.env_options
+            self.envs[opponent] = make_env(self.env_id, self.episodes, **options)
+        return self.envs[opponent]
 
     def __call__(self, policy: Policy, writer: Any, global_step: int) -> EpisodeStats:
         """Evaluate ``policy``, log it at ``global_step``, and return the training env's statistics."""
-        stats = rollout(policy, self.envs, seed=self.seed)
+        opponent = [opponent for start, opponent in self.stages if start <= global_step][-1]
+        stats = rollout(policy, self._envs(opponent), seed=self.seed)
         writer.add_scalar("eval/episodic_return", stats.team_return.mean(), global_step)
         self._log_outcomes(writer, "eval", stats, global_step)
-        for bot, envs in self.bot_envs.items():
-            bot_stats = stats if envs is None else rollout(policy, envs, seed=self.seed)
+        for bot in self.bots:
+            bot_stats = stats if bot == opponent else rollout(policy, self._envs(bot), seed=self.seed)
             self._log_outcomes(writer, f"eval/{bot.replace(':', '_')}", bot_stats, global_step)
         return stats
 
@@ -145,10 +152,8 @@ class Evaluation:
             writer.add_scalar(f"{prefix}/{key}", value, global_step)
 
     def close(self) -> None:
-        self.envs.close()
-        for envs in self.bot_envs.values():
-            if envs is not None:
-                envs.close()
+        for envs in self.envs.values():
+            envs.close()
 
 
 def save_video(frames: Sequence[np.ndarray], path: str | Path, writer: Any = None, tag: str = "eval/video",
@@ -273,14 +278,18 @@ def evaluate_checkpoint(path: str | Path, eval_episodes: int = 10, seed: int = 0
     """Run the checkpoint's deterministic policy for ``eval_episodes`` episodes (one per env copy);
     with ``noise`` > 0, with Gaussian noise of that standard deviation on its actions (:func:`with_noise`);
     on tank battle against ``opponent`` (``bot:easy``, ``bot:hard``, ``pool:DIR``, or a checkpoint file:
-    that team drives blue; default the checkpoint's training opponent)."""
+    that team drives blue; default the checkpoint's training opponent, of a curriculum its last stage
+    without ``pool:self``)."""
     if eval_episodes <= 0:
         raise ValueError(f"eval_episodes must be positive, got {eval_episodes}")
     checkpoint = load_checkpoint(path)
     policy = checkpoint.policy()
     if noise:
         policy = with_noise(policy, noise, np.random.default_rng(seed))
-    opponent = opponent or checkpoint.args.get("opponent")
+    if opponent is None and checkpoint.args.get("opponent"):
+        from cleanrl_marl.opponents import last_stage  # tank ids only: tank is there
+
+        opponent = last_stage(checkpoint.args["opponent"])
     if opponent is not None and opponent.endswith(".cleanrl_model"):  # one frozen team: a pool of one
         if not Path(opponent).is_file():
             raise FileNotFoundError(f"--opponent {opponent}: no checkpoint there")

@@ -53,7 +53,7 @@ class Args:
     action_mask: bool = True
     """tank ids: apply the paper's action mask (no move into walls); the buffer stores the executed action"""
     opponent: Optional[str] = None
-    """tank_battle: who drives blue: `bot:easy` (default), `bot:hard`, `pool:DIR` (frozen checkpoints), or several, comma-separated (docs/tank.md)"""
+    """tank_battle: who drives blue: `bot:easy` (default), `bot:hard`, `pool:DIR` (frozen checkpoints), several comma-separated (a mix), or a curriculum `"bot:easy bot:hard@60000 pool:self@120000"` (from env steps; `pool:self`: this run's checkpoints) (docs/tank.md)"""
     total_timesteps: int = 1_500_000
     """total env steps of the experiment, summed over the env copies (60,000 episodes of 25 steps)"""
     num_envs: int = 8
@@ -348,6 +348,7 @@ if __name__ == "__main__":
     check_args(args, positive=("policy_frequency", "num_candidates"),
                non_negative=("policy_noise", "noise_clip", "beta"))
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
+    checkpoint_dir = f"runs/{run_name}/checkpoints"  # --checkpoint-interval writes here (--opponent pool:self plays them)
 
     # TRY NOT TO MODIFY: seeding
     random.seed(args.seed)
@@ -360,7 +361,8 @@ if __name__ == "__main__":
 
     # env setup
     env_options = dict(reward_mode=args.reward_mode, mpe_backend=args.mpe_backend, max_cycles=args.max_cycles,
-                       scenario=args.scenario, action_mask=args.action_mask, opponent=args.opponent)
+                       scenario=args.scenario, action_mask=args.action_mask, opponent=args.opponent,
+                       own_checkpoints=checkpoint_dir)
     envs = make_env(args.env, args.num_envs, **env_options)
     # one episode per copy, the same start states at every evaluation (seed + 10,000): they compare policies only
     evaluation = Evaluation(args.env, args.eval_episodes, args.seed + 10_000, **env_options)
@@ -443,7 +445,7 @@ if __name__ == "__main__":
         if evaluations(steps_done):  # eval/episodic_return of the deterministic policy (and a GIF, --capture-video);
             log.evaluation(policy, evaluation, video_env, global_step, steps_done)  # tank battle: win rates too
         if checkpoints(steps_done):
-            save_model(f"runs/{run_name}/checkpoints/step_{steps_done}.cleanrl_model")
+            save_model(f"{checkpoint_dir}/step_{steps_done}.cleanrl_model")
         log.progress(steps_done, global_step)  # a line on the terminal every --log-interval env steps
 
     if args.save_model:

@@ -6,20 +6,27 @@
                                     (pool:FILE.cleanrl_model: always that one)
     --opponent bot:easy,bot:hard    several: the env copies take them in turn (copy k plays the
                                     (k mod n)-th), so a run trains against a mix
+    --opponent "bot:easy bot:hard@60000 bot:hard,pool:self@120000"
+                                    a curriculum: stages separated by spaces, each later one from
+                                    the env step after its @ (summed over the env copies, as
+                                    --total-timesteps); pool:self is the run's own checkpoints
 
 The learning team is red. A pool opponent drives blue with the checkpoints' actors and shows
 blue the map upside down (tank's ``mirror_blue``), so a team trained as red plays blue on the
 mirrored battle map. A pool reads only weights-only cleanrl-marl checkpoints
 (:func:`cleanrl_marl.evaluation.load_checkpoint`) and looks at DIR again at every episode start,
 so a run can play against its own past checkpoints (``--checkpoint-interval``) as it writes them.
-The tank package itself never imports torch: the frozen actors run here, in the env layer.
+In a curriculum each env copy counts its own steps and changes opponent at its first episode start
+after the stage's step; the envs of a stage are made when it begins (``pool:self`` has checkpoints
+by then). The tank package itself never imports torch: the frozen actors run here, in the env layer.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -30,6 +37,7 @@ from tank.bots import DIFFICULTIES
 BOT_OPPONENTS = tuple(f"bot:{difficulty}" for difficulty in DIFFICULTIES)
 DEFAULT_OPPONENT = "bot:easy"  # who drives blue without --opponent: tank.battle_v0's own bot
 CONTROLLED_TEAM, OPPONENT_TEAM = "red", "blue"
+OWN_CHECKPOINTS = "self"  # pool:self, the training run's own checkpoints folder
 
 
 @dataclass(frozen=True)
@@ -43,22 +51,78 @@ class Opponent:
         return f"{self.kind}:{self.value}"
 
 
-def parse_opponents(text: str) -> list[Opponent]:
-    """The opponents of an ``--opponent`` value (comma-separated ``bot:easy``, ``bot:hard``, ``pool:DIR``);
-    a bad value raises ``ValueError`` naming the flag and what it accepts."""
+def parse_opponents(text: str, flag_value: str | None = None) -> list[Opponent]:
+    """The opponents of one stage (comma-separated ``bot:easy``, ``bot:hard``, ``pool:DIR``, ``pool:self``);
+    a bad value raises ``ValueError`` naming the flag (``flag_value``: the whole ``--opponent`` value)."""
+    flag_value = text if flag_value is None else flag_value
     opponents = []
     for part in text.split(","):
         kind, _, value = part.strip().partition(":")
         if kind == "bot" and value in DIFFICULTIES:
             opponents.append(Opponent(kind, value))
         elif kind == "pool" and value:
-            if not Path(value).exists():
-                raise ValueError(f"--opponent {text!r}: pool folder {value!r} does not exist")
+            if value != OWN_CHECKPOINTS and not Path(value).exists():
+                raise ValueError(f"--opponent {flag_value!r}: pool folder {value!r} does not exist")
             opponents.append(Opponent(kind, value))
         else:
-            raise ValueError(f"--opponent {text!r}: {part.strip()!r} is not one of bot:easy, bot:hard, pool:DIR "
-                             "(several separated by commas)")
+            raise ValueError(f"--opponent {flag_value!r}: {part.strip()!r} is not one of bot:easy, bot:hard, "
+                             "pool:DIR, pool:self (several separated by commas)")
     return opponents
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of an ``--opponent`` curriculum: ``opponents`` from env step ``start`` (summed over copies) on."""
+
+    start: int
+    opponents: tuple[Opponent, ...]
+
+    def __str__(self) -> str:  # the stage alone, as an --opponent value
+        return ",".join(map(str, self.opponents))
+
+    @property
+    def plays_itself(self) -> bool:
+        return Opponent("pool", OWN_CHECKPOINTS) in self.opponents
+
+
+def parse_schedule(text: str) -> list[Stage]:
+    """The stages of an ``--opponent`` value: ``OPPONENTS`` (from step 0), then ``OPPONENTS@STEP`` ...,
+    separated by spaces, at increasing steps; a bad value raises ``ValueError`` naming the flag."""
+    stages: list[Stage] = []
+    for i, part in enumerate(text.split() or [""]):
+        opponents, at, step = part.rpartition("@") if "@" in part else (part, "", "")
+        if i == 0 and at:
+            raise ValueError(f"--opponent {text!r}: the first stage starts at step 0; write it without @{step}")
+        if i > 0 and not (at and step.isdigit()):
+            raise ValueError(f"--opponent {text!r}: {part!r}: every later stage needs @STEP (env steps), "
+                             "e.g. bot:hard@60000")
+        stage = Stage(int(step) if at else 0, tuple(parse_opponents(opponents, text)))
+        if stages and stage.start <= stages[-1].start:
+            raise ValueError(f"--opponent {text!r}: the stages must start at increasing steps ({part!r})")
+        stages.append(stage)
+    return stages
+
+
+def check_schedule(text: str, checkpoint_interval: int, num_envs: int) -> None:
+    """A training run's ``--opponent`` against its other flags: ``pool:self`` needs ``--checkpoint-interval``,
+    and a checkpoint written before its stage starts (at ``checkpoint_interval + num_envs`` or later)."""
+    for stage in parse_schedule(text):
+        if not stage.plays_itself:
+            continue
+        if checkpoint_interval <= 0:
+            raise ValueError(f"--opponent {text!r}: pool:self plays the run's own checkpoints; "
+                             "give --checkpoint-interval")
+        if stage.start < checkpoint_interval + num_envs:
+            raise ValueError(f"--opponent {text!r}: the pool:self stage starts at step {stage.start}, before the "
+                             f"first checkpoint is written (--checkpoint-interval {checkpoint_interval}); put it "
+                             f"in a later stage, from {checkpoint_interval + num_envs} on (OPPONENTS@STEP)")
+
+
+def last_stage(text: str) -> str | None:
+    """The opponents a run trained on last (its curriculum's last stage, without ``pool:self``, which
+    only the run itself can resolve), as an ``--opponent`` value; None where nothing is left."""
+    others = [str(o) for o in parse_schedule(text)[-1].opponents if o != Opponent("pool", OWN_CHECKPOINTS)]
+    return ",".join(others) or None
 
 
 class CheckpointPool:
@@ -173,20 +237,71 @@ class FrozenOpponentEnv:
         return self.env.state()
 
 
-def opponent_env_makers(opponents: list[Opponent], parallel_env: Any, env_id: str,
-                        kwargs: dict[str, Any]) -> list[Any]:
-    """One env factory per opponent: ``parallel_env(**kwargs)`` with the bot's difficulty, or a
-    :class:`FrozenOpponentEnv` over both teams (one :class:`CheckpointPool` per folder, shared)."""
-    makers, pools = [], {}
+class ScheduledOpponentEnv:
+    """One env copy whose opponent follows a curriculum: at each episode start it plays the env of the
+    latest stage whose ``starts`` entry (in this copy's own env steps) it has reached.
+
+    A stage's env is made (from ``makers``) when the stage begins and seeded from this copy's seed, so
+    runs repeat under a seed. Everything else (agents, spaces, rendering) is the current env's.
+    """
+
+    def __init__(self, makers: list[Callable[[], Any]], starts: list[int]):
+        self._makers, self._starts = makers, starts
+        self._stage, self._steps = 0, 0
+        self._rng = np.random.default_rng()
+        self.env = makers[0]()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.__dict__["env"], name)
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        stage = max(i for i, start in enumerate(self._starts) if start <= self._steps)
+        if stage != self._stage:
+            self.env.close()
+            self._stage, self.env = stage, self._makers[stage]()
+            if seed is None:  # a new env, never seeded: seed it from this copy's seed
+                seed = int(self._rng.integers(2**31))
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, actions: dict[str, Any]):
+        self._steps += 1
+        return self.env.step(actions)
+
+
+def opponent_env_makers(opponent: str, num_envs: int, parallel_env: Any, env_id: str, kwargs: dict[str, Any],
+                        own_checkpoints: str | None = None) -> list[Callable[[], Any]]:
+    """One env factory per env copy for the ``--opponent`` value ``opponent``: ``parallel_env(**kwargs)``
+    with a bot's difficulty, or a :class:`FrozenOpponentEnv` over both teams (one :class:`CheckpointPool`
+    per folder, shared, loaded when first needed; ``pool:self`` is ``own_checkpoints``); with several
+    stages, a :class:`ScheduledOpponentEnv` over them (each stage's start divided among the copies)."""
+    pools: dict[str, CheckpointPool] = {}
     two_teams = {**kwargs, "controlled_teams": (CONTROLLED_TEAM, OPPONENT_TEAM), "mirror_blue": True}
-    for opponent in opponents:
-        if opponent.kind == "bot":
-            makers.append(lambda difficulty=opponent.value: parallel_env(**kwargs, bot_difficulty=difficulty))
-            continue
-        if opponent.value not in pools:
+
+    def pool(folder: str) -> CheckpointPool:
+        if folder not in pools:
             probe = parallel_env(**two_teams)
             blue = [agent for agent in probe.possible_agents if agent.startswith(OPPONENT_TEAM + "_")]
-            pools[opponent.value] = CheckpointPool(opponent.value, env_id, len(blue),
-                                                   int(probe.observation_space(blue[0]).shape[0]))
-        makers.append(lambda pool=pools[opponent.value]: FrozenOpponentEnv(parallel_env(**two_teams), pool))
-    return makers
+            pools[folder] = CheckpointPool(folder, env_id, len(blue), int(probe.observation_space(blue[0]).shape[0]))
+        return pools[folder]
+
+    def maker(opponent: Opponent) -> Callable[[], Any]:
+        if opponent.kind == "bot":
+            return lambda: parallel_env(**kwargs, bot_difficulty=opponent.value)
+        folder = opponent.value
+        if folder == OWN_CHECKPOINTS:
+            if own_checkpoints is None:
+                raise ValueError("--opponent pool:self: the run's own checkpoints are known to the training "
+                                 "scripts only; name the folder (pool:DIR)")
+            folder = own_checkpoints
+        if opponent.value != OWN_CHECKPOINTS:
+            pool(folder)  # a folder named on the command line is checked now, not when its stage begins
+        return lambda: FrozenOpponentEnv(parallel_env(**two_teams), pool(folder))
+
+    stages = parse_schedule(opponent)
+    per_stage = [[maker(stage.opponents[k % len(stage.opponents)]) for k in range(num_envs)] for stage in stages]
+    if len(stages) == 1:
+        return per_stage[0]
+    starts = [math.ceil(stage.start / num_envs) for stage in stages]  # in each copy's own steps
+    return [lambda k=k: ScheduledOpponentEnv([makers[k] for makers in per_stage], starts) for k in range(num_envs)]

@@ -34,7 +34,7 @@ def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[s
                unit: Iterable[str] = ()) -> None:
     """Raise ``ValueError`` naming the flag (``--batch-size must be positive, got 0``) for the first field of
     ``args`` out of its range: <= 0 in :data:`POSITIVE` or ``positive``, < 0 in :data:`NON_NEGATIVE` or
-    ``non_negative``, outside [0, 1] in ``unit``."""
+    ``non_negative``, outside [0, 1] in ``unit``; and ``--opponent`` against ``--checkpoint-interval``."""
     for name in (*POSITIVE, *positive):
         if getattr(args, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
@@ -44,6 +44,10 @@ def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[s
     for name in unit:
         if not 0.0 <= getattr(args, name) <= 1.0:
             raise ValueError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(args, name)}")
+    if getattr(args, "opponent", None) is not None:  # a curriculum's pool:self against --checkpoint-interval
+        from cleanrl_marl.opponents import check_schedule  # tank battle only: tank is there
+
+        check_schedule(args.opponent, args.checkpoint_interval, args.num_envs)
 
 
 def torch_device(cuda: bool) -> torch.device:

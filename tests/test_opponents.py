@@ -10,7 +10,7 @@ import torch
 from cleanrl_marl import evaluation
 from cleanrl_marl.envs import make_env
 from cleanrl_marl.evaluation import Evaluation, outcome_rates, save_checkpoint
-from cleanrl_marl.opponents import parse_opponents
+from cleanrl_marl.opponents import check_schedule, last_stage, parse_opponents, parse_schedule
 from tests.test_scripts import TANK_RUN, run_script
 
 STAY_UP = (0.0, 1.0, -1.0)  # joystick up, no shot
@@ -129,7 +129,7 @@ def test_evaluation_logs_win_draw_and_loss_rates_against_each_bot(tmp_path):
         rates = [writer.scalars[f"{prefix}/{key}"] for key in ("win_rate", "draw_rate", "loss_rate")]
         assert sum(rates) == pytest.approx(1.0)
     assert writer.scalars["eval/win_rate"] == writer.scalars["eval/bot_easy/win_rate"]  # the default opponent
-    assert evaluate.bot_envs["bot:easy"] is None  # not played twice
+    assert "bot:easy" in evaluate.envs and len(evaluate.envs) == 2  # the training opponent not played twice
     evaluate.close()
     scoring = Recorder()
     Evaluation("tank_scoring", 1, seed=5, max_cycles=5)(lambda obs: [np.zeros((1, 3), np.float32)] * 3, scoring, 1)
@@ -147,15 +147,91 @@ def test_evaluation_cli_plays_a_checkpoint_against_another(tmp_path, capsys):
     assert "--opponent" in capsys.readouterr().err
 
 
-def test_a_script_trains_against_bots_and_a_pool_together(tmp_path):
+def test_a_script_trains_on_a_curriculum_that_ends_against_its_own_checkpoints(tmp_path):
     pool = tmp_path / "pool"
     pool.mkdir()
     write_team(pool / "up.cleanrl_model")
-    run_dir, _ = run_script("matd3", "tank_battle", tmp_path, "--save-model", "--opponent",
-                            f"bot:hard,pool:{pool}", *TANK_RUN)
+    # TINY_RUN: 600 steps on 2 copies; a checkpoint at 300, the copies play pool:self from their step 151 on
+    curriculum = f"bot:hard,pool:{pool} bot:easy,pool:self@302"
+    run_dir, _ = run_script("matd3", "tank_battle", tmp_path, "--save-model", "--opponent", curriculum,
+                            "--checkpoint-interval", "300", *TANK_RUN)
+    assert (run_dir / "checkpoints" / "step_300.cleanrl_model").is_file()
     checkpoint = evaluation.load_checkpoint(run_dir / "matd3.cleanrl_model")
-    assert checkpoint.args["opponent"] == f"bot:hard,pool:{pool}"
-    # evaluated against its training opponents by default, or against another
+    assert checkpoint.args["opponent"] == curriculum
+    # evaluated against its last stage by default (pool:self left out), or against another
     assert len(evaluation.evaluate_checkpoint(run_dir / "matd3.cleanrl_model", 2).outcomes) == 2
-    stats = evaluation.evaluate_checkpoint(run_dir / "matd3.cleanrl_model", 2, opponent="bot:easy")
+    stats = evaluation.evaluate_checkpoint(run_dir / "matd3.cleanrl_model", 2, opponent=f"pool:{pool}")
     assert all(outcome["winner"] in ("red", "blue", "draw") for outcome in stats.outcomes)
+
+
+def opponents_of(envs):
+    """Each copy's current opponent: a bot's difficulty, or "pool"."""
+    return [getattr(env, "bot_difficulty", None) or "pool" for env in (e.env for e in envs._backend._envs)]
+
+
+def test_a_curriculum_changes_each_copy_s_opponent_at_its_first_episode_start_after_the_step(tmp_path):
+    envs = make_env("tank_battle", 2, opponent="bot:easy bot:hard,bot:easy@20", max_cycles=6)
+    envs.reset(seed=3)
+    seen = []
+    for _ in range(18):
+        seen.append(opponents_of(envs))
+        envs.step([np.zeros((2, 3), dtype=np.float32)] * 3)
+    # step 20 of the run is step 10 of each copy; its episodes of 6 steps start again at 6, 12, 18
+    assert seen[11] == ["easy", "easy"] and seen[12] == ["hard", "easy"] == seen[17]
+
+
+def test_a_curriculum_repeats_under_a_seed_and_its_pool_self_is_the_run_s_folder(tmp_path):
+    def run():
+        envs = make_env("tank_battle", 2, opponent="bot:hard pool:self@8", max_cycles=5, own_checkpoints=str(tmp_path))
+        observations = [envs.reset(seed=7)]
+        for _ in range(12):
+            observations.append(envs.step([np.full((2, 3), 0.5, dtype=np.float32)] * 3)[0])
+        return opponents_of(envs), observations
+
+    write_team(tmp_path / "step_4.cleanrl_model")  # written by the run before the stage begins
+    (first_opponents, first), (_, second) = run(), run()
+    assert first_opponents == ["pool", "pool"]
+    for a, b in zip(first, second):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="pool:self"):
+        make_env("tank_battle", 1, opponent="bot:hard pool:self@8")  # outside a training run
+
+
+@pytest.mark.parametrize("bad, problem", [
+    ("bot:easy@0", "first stage starts at step 0"),
+    ("bot:easy bot:hard", "needs @STEP"),
+    ("bot:easy bot:hard@soon", "needs @STEP"),
+    ("bot:easy bot:hard@100 bot:easy@50", "increasing steps"),
+    ("bot:easy bot:medium@100", "not one of"),
+])
+def test_a_bad_curriculum_is_an_error_naming_the_flag_and_the_problem(bad, problem):
+    with pytest.raises(ValueError, match=f"--opponent.*{problem}"):
+        parse_schedule(bad)
+
+
+def test_pool_self_needs_a_checkpoint_written_before_its_stage():
+    check_schedule("bot:easy pool:self@20008", checkpoint_interval=20000, num_envs=8)
+    with pytest.raises(ValueError, match="--checkpoint-interval"):
+        check_schedule("bot:easy pool:self@20008", checkpoint_interval=0, num_envs=8)
+    with pytest.raises(ValueError, match="from 20008 on"):
+        check_schedule("bot:easy pool:self@20000", checkpoint_interval=20000, num_envs=8)
+    with pytest.raises(ValueError, match="before the first checkpoint"):
+        check_schedule("bot:hard,pool:self", checkpoint_interval=20000, num_envs=8)
+
+
+def test_a_checkpoint_is_evaluated_by_default_against_its_curriculum_s_last_stage(tmp_path):
+    assert last_stage("bot:easy bot:hard,pool:self@100") == "bot:hard"
+    assert last_stage("bot:easy pool:self@100") is None
+    assert last_stage(f"bot:hard,pool:{tmp_path}") == f"bot:hard,pool:{tmp_path}"
+
+
+def test_evaluation_plays_the_curriculum_s_stage_of_the_evaluation_step():
+    policy = lambda obs: [np.zeros((2, 3), np.float32)] * 3  # noqa: E731
+    evaluate = Evaluation("tank_battle", 2, seed=5, max_cycles=20, opponent="bot:easy bot:hard@100")
+    early, late = Recorder(), Recorder()
+    evaluate(policy, early, 50)
+    evaluate(policy, late, 100)
+    assert early.scalars["eval/win_rate"] == early.scalars["eval/bot_easy/win_rate"]
+    assert late.scalars["eval/win_rate"] == late.scalars["eval/bot_hard/win_rate"]
+    assert sorted(evaluate.envs) == ["bot:easy", "bot:hard"]  # each played once per evaluation
+    evaluate.close()
