@@ -249,6 +249,10 @@ FIGURES = {
     "fig12": FigureSpec("Evaluation return on the tank tasks (Fig. 12)", ("eval/episodic_return",),
                         "evaluation team return", ("env",), ("algorithm",), final="eval",
                         claims=("m2atd3>matd3", "mastd3>matd3", "matd3>maddpg")),
+    # tank battle: the deterministic team's win rate against each scripted bot over training (no claim of the paper's)
+    "battle": FigureSpec("Win rate against the scripted bots (tank battle)",
+                         ("eval/bot_easy/win_rate", "eval/bot_hard/win_rate"), "evaluation win rate",
+                         ("env",), ("algorithm",), final=None),
 }
 
 

@@ -252,3 +252,23 @@ def test_a_not_separable_verdict_says_what_the_runs_could_have_detected():
     assert "not separable" in text and f"detect a difference of {comparison.detectable:.2f} or more" in text
     held = str(Verdict("A > B", "panel", welch_test([10.0, 11.0, 12.0], [1.0, 2.0, 3.0])))
     assert "held" in held and "detect" not in held
+
+
+def test_the_battle_figure_draws_the_win_rate_against_each_bot(tmp_path):
+    summaries = tmp_path / "summaries"
+    summaries.mkdir()
+    steps = np.arange(1, 6) * 5000
+    for seed, (easy, hard) in enumerate(((0.9, 0.2), (1.0, 0.6)), start=1):
+        events = tmp_path / "events" / str(seed)
+        write_events(events, "tank_battle", "matd3", seed, np.full(5, easy), steps=steps, key="eval/bot_easy/win_rate")
+        writer = SummaryWriter(str(events))
+        for step in steps:
+            writer.add_scalar("eval/bot_hard/win_rate", hard, int(step))
+        writer.close()
+        (summaries / f"run{seed}.csv").write_text(summarize_events(events, bin_steps=5000))
+    result = plots.evaluate_figure(load_summaries(summaries), plots.FIGURES["battle"])
+    bands = result.bands["tank_battle"]
+    np.testing.assert_allclose(bands["MATD3 bot easy/win rate"].mean, 0.95, rtol=1e-6)
+    np.testing.assert_allclose(bands["MATD3 bot hard/win rate"].mean, 0.4, rtol=1e-6)
+    plots.main(["battle", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
+    assert (tmp_path / "out" / "battle.png").exists()
