@@ -1,13 +1,14 @@
 """A battle team's win, draw and loss rates against each bot, with start states that vary.
 
-    python benchmark/tank_battle_jitter.py CHECKPOINT --jitter 0 2 [--episodes 100] [--seed 20000]
+    python benchmark/tank_battle_jitter.py CHECKPOINT... --jitter 0 2 [--episodes 100] [--seed 20000] [--bots bot:hard]
 
 On the shipped battle map the spawn cells are fixed and the hard bot draws random numbers only
 when no enemy is in sight, so a deterministic team meets it in nearly the same game from every
 start state: a win rate over many episodes measures one game (docs/results.md). The scenario rule
 ``spawn_jitter`` starts each tank on a random free tile at most that many tiles from its spawn
-cell; this script evaluates the checkpoint's deterministic team on the shipped map with each
-``--jitter`` value, ``--episodes`` episodes (one per env copy, seeds from ``--seed``) per bot.
+cell; this script evaluates each checkpoint's deterministic team on the shipped map with each
+``--jitter`` value, ``--episodes`` episodes (one per env copy, seeds from ``--seed``) per bot. To
+choose among a run's checkpoints, use other seeds than the final measure's (e.g. ``--seed 30000``).
 """
 
 from __future__ import annotations
@@ -23,20 +24,23 @@ from tank.scenario import load_scenario
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoint", help="a tank_battle checkpoint (.cleanrl_model)")
+    parser.add_argument("checkpoints", nargs="+", help="tank_battle checkpoints (.cleanrl_model)")
     parser.add_argument("--jitter", type=int, nargs="+", default=[0, 2], help="spawn_jitter values (tiles)")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=20_000)
+    parser.add_argument("--bots", nargs="+", default=list(BOT_OPPONENTS), choices=BOT_OPPONENTS)
     args = parser.parse_args()
-    checkpoint = load_checkpoint(args.checkpoint)
-    action_mask = checkpoint.args.get("action_mask", True)
-    for jitter in args.jitter:
-        scenario = load_scenario(shipped_scenario("battle.xlsx")).replace_rules(spawn_jitter=jitter)
-        for bot in BOT_OPPONENTS:
-            envs = make_env("tank_battle", args.episodes, scenario=scenario, opponent=bot, action_mask=action_mask)
-            rates = outcome_rates(rollout(checkpoint.policy(), envs, seed=args.seed).outcomes)
-            envs.close()
-            print(f"spawn_jitter {jitter}, {bot}: " + ", ".join(f"{k} {v:.2f}" for k, v in rates.items()), flush=True)
+    for path in args.checkpoints:
+        checkpoint = load_checkpoint(path)
+        action_mask = checkpoint.args.get("action_mask", True)
+        for jitter in args.jitter:
+            scenario = load_scenario(shipped_scenario("battle.xlsx")).replace_rules(spawn_jitter=jitter)
+            for bot in args.bots:
+                envs = make_env("tank_battle", args.episodes, scenario=scenario, opponent=bot, action_mask=action_mask)
+                rates = outcome_rates(rollout(checkpoint.policy(), envs, seed=args.seed).outcomes)
+                envs.close()
+                print(f"{path}: spawn_jitter {jitter}, {bot}: " + ", ".join(f"{k} {v:.2f}" for k, v in rates.items()),
+                      flush=True)
 
 
 if __name__ == "__main__":
