@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from tank import battle_v0
-from tank.env import TankEnv
+from tank.env import TankEnv, shipped_scenario
 from tank.observation import SLOT_WIDTH, STATUS_NAMES
+from tank.scenario import load_scenario
 
 # joystick actions [move_x, move_y, shoot]
 UP, RIGHT, DOWN, LEFT, STAY = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1), (0, 0, -1)
@@ -59,7 +60,9 @@ def test_each_team_is_shaped_toward_the_other_team_s_base(make_game):
 
 
 def shipped_battle(**options) -> TankEnv:
-    return battle_v0.parallel_env(controlled_teams=("red", "blue"), **options)
+    """The shipped battle map with both teams controlled, every tank on its spawn cell (no ``spawn_jitter``)."""
+    fixed_starts = load_scenario(shipped_scenario("battle.xlsx")).replace_rules(spawn_jitter=0)
+    return battle_v0.parallel_env(scenario=fixed_starts, controlled_teams=("red", "blue"), **options)
 
 
 def test_mirrored_blue_on_the_mirrored_map_sees_what_red_sees():
@@ -142,14 +145,13 @@ def test_the_keyboard_and_the_bot_still_steer_blue_by_the_map_when_its_view_is_m
 
 
 def test_spawn_jitter_starts_tanks_near_their_spawns_on_free_tiles():
-    from tank.env import shipped_scenario
     from tank.observation import UNIT_LAYER
-    from tank.scenario import EMPTY, load_scenario
+    from tank.scenario import EMPTY
 
     scenario = load_scenario(shipped_scenario("battle.xlsx"))
-    assert scenario.rules.spawn_jitter == 0
+    assert scenario.rules.spawn_jitter == 2  # the shipped battle map varies its starts
     spawns = [tile for team in (0, 1) for tile in scenario.spawns[team]]
-    env = battle_v0.parallel_env(scenario=scenario.replace_rules(spawn_jitter=2))
+    env = battle_v0.parallel_env()
     starts = []
     for seed in range(30):
         env.reset(seed=seed)
@@ -169,6 +171,6 @@ def test_spawn_jitter_starts_tanks_near_their_spawns_on_free_tiles():
     env.reset(seed=3)
     again = [(tank.row, tank.col) for tank in env.game.tanks]
     assert again == starts[3]  # and repeat under a seed
-    plain = battle_v0.parallel_env()  # without the rule every tank starts on its spawn cell
+    plain = battle_v0.parallel_env(scenario=scenario.replace_rules(spawn_jitter=0))  # without it: on the spawn cells
     plain.reset(seed=3)
     assert [(tank.row, tank.col) for tank in plain.game.tanks] == spawns

@@ -127,7 +127,7 @@ PAPER_SCORING_RULES = {"max_steps": 500, "active_points": 3, "reward_point": 2.0
 # around stone walls, and the blocked directions and time left in the observation
 NAVIGATION_RULES = {"path_distance": 1, "observe_status": 1}
 PAPER_BATTLE_RULES = {"max_steps": 500}
-ATTACK_RULES = {"reward_base_distance": 0.1}
+ATTACK_RULES = {"reward_base_distance": 0.1, "spawn_jitter": 2}
 
 SCENARIOS = {
     "scoring": (SCORING, {**PAPER_SCORING_RULES, **NAVIGATION_RULES}),
