@@ -251,8 +251,10 @@ class ScheduledOpponentEnv:
         self._rng = np.random.default_rng()
         self.env = makers[0]()
 
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self.__dict__["env"], name)
+    def __getattr__(self, name: str) -> Any:  # only for names this class lacks: the current env's
+        if name == "env":  # not set yet (during __init__, or on a copy being built)
+            raise AttributeError(name)
+        return getattr(self.env, name)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
