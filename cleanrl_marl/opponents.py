@@ -51,6 +51,9 @@ class Opponent:
         return f"{self.kind}:{self.value}"
 
 
+SELF_POOL = Opponent("pool", OWN_CHECKPOINTS)
+
+
 def parse_opponents(text: str, flag_value: str | None = None) -> list[Opponent]:
     """The opponents of one stage (comma-separated ``bot:easy``, ``bot:hard``, ``pool:DIR``, ``pool:self``);
     a bad value raises ``ValueError`` naming the flag (``flag_value``: the whole ``--opponent`` value)."""
@@ -82,7 +85,7 @@ class Stage:
 
     @property
     def plays_itself(self) -> bool:
-        return Opponent("pool", OWN_CHECKPOINTS) in self.opponents
+        return SELF_POOL in self.opponents
 
 
 def parse_schedule(text: str) -> list[Stage]:
@@ -121,7 +124,7 @@ def check_schedule(text: str, checkpoint_interval: int, num_envs: int) -> None:
 def last_stage(text: str) -> str | None:
     """The opponents a run trained on last (its curriculum's last stage, without ``pool:self``, which
     only the run itself can resolve), as an ``--opponent`` value; None where nothing is left."""
-    others = [str(o) for o in parse_schedule(text)[-1].opponents if o != Opponent("pool", OWN_CHECKPOINTS)]
+    others = [str(o) for o in parse_schedule(text)[-1].opponents if o != SELF_POOL]
     return ",".join(others) or None
 
 
@@ -274,8 +277,8 @@ class ScheduledOpponentEnv:
 
 def opponent_env_makers(opponent: str, num_envs: int, parallel_env: Any, env_id: str, kwargs: dict[str, Any],
                         own_checkpoints: str | None = None) -> list[Callable[[], Any]]:
-    """One env factory per env copy for the ``--opponent`` value ``opponent``: ``parallel_env(**kwargs)``
-    with a bot's difficulty, or a :class:`FrozenOpponentEnv` over both teams (one :class:`CheckpointPool`
+    """The env factories for the ``--opponent`` value ``opponent`` (copy k takes the (k mod n)-th):
+    ``parallel_env(**kwargs)`` with a bot's difficulty, or a :class:`FrozenOpponentEnv` over both teams (one :class:`CheckpointPool`
     per folder, shared, loaded when first needed; ``pool:self`` is ``own_checkpoints``); with several
     stages, a :class:`ScheduledOpponentEnv` over them (each stage's start divided among the copies)."""
     pools: dict[str, CheckpointPool] = {}
@@ -292,18 +295,19 @@ def opponent_env_makers(opponent: str, num_envs: int, parallel_env: Any, env_id:
         if opponent.kind == "bot":
             return lambda: parallel_env(**kwargs, bot_difficulty=opponent.value)
         folder = opponent.value
-        if folder == OWN_CHECKPOINTS:
+        if folder == OWN_CHECKPOINTS:  # loaded when its stage begins: the run writes its checkpoints first
             if own_checkpoints is None:
                 raise ValueError("--opponent pool:self: the run's own checkpoints are known to the training "
                                  "scripts only; name the folder (pool:DIR)")
             folder = own_checkpoints
-        if opponent.value != OWN_CHECKPOINTS:
+        else:
             pool(folder)  # a folder named on the command line is checked now, not when its stage begins
         return lambda: FrozenOpponentEnv(parallel_env(**two_teams), pool(folder))
 
     stages = parse_schedule(opponent)
-    per_stage = [[maker(stage.opponents[k % len(stage.opponents)]) for k in range(num_envs)] for stage in stages]
+    per_stage = [[maker(opponent) for opponent in stage.opponents] for stage in stages]  # copy k: the (k mod n)-th
     if len(stages) == 1:
         return per_stage[0]
     starts = [math.ceil(stage.start / num_envs) for stage in stages]  # in each copy's own steps
-    return [lambda k=k: ScheduledOpponentEnv([makers[k] for makers in per_stage], starts) for k in range(num_envs)]
+    return [lambda k=k: ScheduledOpponentEnv([makers[k % len(makers)] for makers in per_stage], starts)
+            for k in range(num_envs)]
