@@ -174,7 +174,8 @@ def check_critic(path: str, lr: float, zero_image: bool, updates: int) -> None:
 
     size = envs.observation_sizes[0]
 
-    def prepare(joint_obs):
+    def prepare(stored):  # the buffer's StoredObservations -> flat rows (B, joint_obs), the image zeroed if asked
+        joint_obs = stored.joint_rows()
         if zero_image:
             joint_obs = joint_obs.clone().view(len(joint_obs), n, size)
             joint_obs[:, :, layout.n_features:] = 0.0

@@ -7,7 +7,10 @@
     python benchmark/tank_training_speed.py --profile       # + the split of a 20,000-step MATD3 run
 
 1. Update time: each script's ``update`` on one batch of 512 tank_scoring transitions (the
-   paper's network, 3 tanks; ``--env simple_spread``: batch 1024 of MPE's 3 agents), interleaved
+   paper's network, 3 tanks; ``--env simple_spread``: batch 1024 of MPE's 3 agents) sampled from
+   the script's own replay buffer (30,000 random transitions; a reference checkout's scripts use
+   its own ``buffers.py``), and again with a new sample from the buffer for every update, as in a
+   run (the ``+ sample`` columns: the buffer's share of the work counts too), interleaved
    over the scripts, the thread counts, the reference checkout's scripts (``--reference``, e.g.
    ``mkdir /tmp/old && git archive main | tar -x -C /tmp/old``) and a 2048 x 2048 float32 matmul,
    in this process, so the ratios share the machine's noise. Median of ``--repeats`` x 10 updates.
@@ -41,20 +44,31 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
+from cleanrl_marl.buffers import slices_of
 from cleanrl_marl.envs import TANK_TRAIN_DEFAULTS, make_env
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3", "mathd3"]
 
 
-def load_script(name: str, reference: Path | None = None):
-    """This checkout's script, or the one of another checkout (its own file, this checkout's env layer)."""
-    if reference is None:
-        return importlib.import_module(f"cleanrl_marl.{name}")
-    spec = importlib.util.spec_from_file_location(f"reference_{name}", reference / "cleanrl_marl" / f"{name}.py")
+def load_module(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def load_script(name: str, reference: Path | None = None):
+    """This checkout's script, or the one of another checkout: its own file and replay buffer (`buffers.py`, which
+    lays the batch out), this checkout's env layer and training bookkeeping."""
+    if reference is None:
+        return importlib.import_module(f"cleanrl_marl.{name}")
+    own_buffers = sys.modules["cleanrl_marl.buffers"]
+    sys.modules["cleanrl_marl.buffers"] = load_module(reference / "cleanrl_marl" / "buffers.py", "reference_buffers")
+    try:  # the script's `from cleanrl_marl.buffers import ...` takes the reference's
+        return load_module(reference / "cleanrl_marl" / f"{name}.py", f"reference_{name}")
+    finally:
+        sys.modules["cleanrl_marl.buffers"] = own_buffers
 
 
 def build_learner(script, envs, env_id: str = "tank_scoring"):
@@ -76,14 +90,22 @@ def build_learner(script, envs, env_id: str = "tank_scoring"):
     return args, nets
 
 
-def sample_batch(envs, batch_size: int, tank: bool):
-    """A batch shaped like the buffer's: tank observations binary (10% ones), MPE ones Gaussian."""
-    generator = torch.Generator().manual_seed(0)
-    joint_obs, joint_action, n = sum(envs.observation_sizes), sum(envs.action_sizes), envs.num_agents
-    draw = (lambda: (torch.rand(batch_size, joint_obs, generator=generator) < 0.1).float()) if tank else (
-        lambda: torch.randn(batch_size, joint_obs, generator=generator))
-    return (draw(), draw(), torch.rand(batch_size, joint_action, generator=generator) * 2 - 1,
-            torch.randn(n, batch_size, generator=generator) * 0.1, torch.zeros(n, batch_size))
+def filled_buffer(script, envs, tank: bool, size: int = 30_000):
+    """The script's own replay buffer holding `size` random transitions of `envs` (larger than the CPU caches):
+    tank observations binary (10% ones) with Gaussian unit features, MPE ones Gaussian."""
+    rng = np.random.default_rng(0)
+    buffer = script.ReplayBuffer.for_envs(size, envs, "cpu")
+    n, copies, joint_action = envs.num_agents, envs.num_envs, sum(envs.action_sizes)
+    binary = np.zeros(sum(envs.observation_sizes), bool)  # where the image planes are in a joint row
+    for agent, layout in zip(slices_of(envs.observation_sizes), envs.observation_layouts):
+        if layout:
+            binary[agent.start + layout.n_features : agent.stop] = True
+    for _ in range(size // copies):
+        obs = rng.standard_normal((copies, sum(envs.observation_sizes))).astype(np.float32)
+        obs[:, binary] = rng.random((copies, int(binary.sum()))) < 0.1
+        buffer.add(obs, obs, rng.uniform(-1, 1, (copies, joint_action)), rng.normal(0, 0.1, (copies, n)),
+                   np.zeros((copies, n)), episode_ended=np.zeros(copies, bool))
+    return buffer
 
 
 def update_gflop(script, args, nets, batch, slices) -> float:
@@ -111,50 +133,63 @@ def time_updates(repeats: int, threads_options=(2,), reference: Path | None = No
     tank = env_id.startswith("tank")
     batch_size = 512 if tank else 1024
     envs = make_env(env_id, 8)
-    batch = sample_batch(envs, batch_size, tank)
     trees = {"new": None} if reference is None else {"reference": reference, "new": None}
-    learners = {}
+    learners, buffers = {}, {}
     for tree, path in trees.items():
         for name in scripts:
             torch.manual_seed(0)
             script = load_script(name, path)
             args, nets = build_learner(script, envs, env_id)
             slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
-            learners[(tree, name)] = (script, args, nets, slices)
+            if tree not in buffers:  # one per tree: the scripts of a tree share buffers.py
+                buffers[tree] = filled_buffer(script, envs, tank)
+            batch = buffers[tree].sample(batch_size, np.random.default_rng(1))  # what `update` is timed on
+            learners[(tree, name)] = (script, args, nets, slices, batch)
     gflop = {key: update_gflop(script, args, nets, batch, slices)
-             for key, (script, args, nets, slices) in learners.items()}
+             for key, (script, args, nets, slices, batch) in learners.items()}
     times: dict[tuple, list[float]] = {}
+    rng = np.random.default_rng(2)
     for _ in range(repeats):
         for threads in threads_options:
             torch.set_num_threads(threads)
             times.setdefault(("matmul", threads), []).append(matmul_seconds())
-            for key, (script, args, nets, slices) in learners.items():
+            for key, (script, args, nets, slices, batch) in learners.items():
                 script.update(batch, nets, *slices, args, 0)  # warm
                 start = time.perf_counter()
                 for k in range(10):
                     script.update(batch, nets, *slices, args, k)
                 times.setdefault((*key, threads), []).append((time.perf_counter() - start) / 10)
+                start = time.perf_counter()
+                for k in range(10):  # as in a run: a new batch from the buffer for every update
+                    script.update(buffers[key[0]].sample(batch_size, rng), nets, *slices, args, k)
+                times.setdefault((*key, threads, "sampled"), []).append((time.perf_counter() - start) / 10)
     load = os.getloadavg()
     print(f"\n## One update of all {envs.num_agents} agents' actors and critics, batch {batch_size}, {env_id}\n")
     print(f"torch {torch.__version__}; load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} at the end; "
           f"median of {repeats} x 10 updates, interleaved\n")
-    reference_columns = " reference GFLOP | reference ms | reference / matmul | speed-up |" if reference else ""
-    print(f"| script | threads | GFLOP | ms | GFLOP/s | / matmul |{reference_columns}")
-    print("|---|---|---|---|---|---|" + ("---|---|---|---|" if reference else ""))
+    print("`ms`: the update on one sampled batch; `+ sample ms`: sampling from the buffer (30,000 transitions) and "
+          "the update, as in a run.\n")
+    reference_columns = (" reference GFLOP | reference ms | reference + sample ms | reference / matmul | speed-up | "
+                         "speed-up with sample |") if reference else ""
+    print(f"| script | threads | GFLOP | ms | + sample ms | GFLOP/s | / matmul |{reference_columns}")
+    print("|---|---|---|---|---|---|---|" + ("---|---|---|---|---|---|" if reference else ""))
     for threads in threads_options:
         matmul_rate = 2 * 2048**3 / np.median(times[("matmul", threads)]) / 1e9
         for name in scripts:
             seconds = np.median(times[("new", name, threads)])
+            sampled = np.median(times[("new", name, threads, "sampled")])
             counted = gflop[("reference", name)] if reference else gflop[("new", name)]
-            row = (f"| {name} | {threads} | {gflop[('new', name)]:.2f} | {seconds * 1e3:.1f} | "
+            row = (f"| {name} | {threads} | {gflop[('new', name)]:.2f} | {seconds * 1e3:.1f} | {sampled * 1e3:.1f} | "
                    f"{counted / seconds:.0f} | {counted / seconds / matmul_rate:.2f} |")
             if reference:
                 old = np.median(times[("reference", name, threads)])
-                row += (f" {gflop[('reference', name)]:.2f} | {old * 1e3:.1f} | "
-                        f"{counted / old / matmul_rate:.2f} | {old / seconds:.2f} |")
+                old_sampled = np.median(times[("reference", name, threads, "sampled")])
+                row += (f" {gflop[('reference', name)]:.2f} | {old * 1e3:.1f} | {old_sampled * 1e3:.1f} | "
+                        f"{counted / old / matmul_rate:.2f} | {old / seconds:.2f} | {old_sampled / sampled:.2f} |")
             print(row)
         print(f"| 2048^2 matmul | {threads} | {2 * 2048**3 / 1e9:.1f} | "
-              f"{np.median(times[('matmul', threads)]) * 1e3:.1f} | {matmul_rate:.0f} | 1.00 |" + (" | | | |" if reference else ""))
+              f"{np.median(times[('matmul', threads)]) * 1e3:.1f} | | {matmul_rate:.0f} | 1.00 |"
+              + (" | | | | | |" if reference else ""))
 
 
 OP_GROUPS = [  # (group, aten ops), the first group that names an op takes it
@@ -175,9 +210,9 @@ def profile_update(script_name: str = "matd3", reference: Path | None = None, up
     from torch.profiler import ProfilerActivity, profile
 
     envs = make_env("tank_scoring", 8)
-    batch = sample_batch(envs, 512, True)
     torch.manual_seed(0)
     script = load_script(script_name, reference)
+    batch = filled_buffer(script, envs, True).sample(512, np.random.default_rng(1))
     args, nets = build_learner(script, envs)
     slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
     for k in range(2):

@@ -5,12 +5,15 @@ once, the binary image planes of the tank observations packed 8 to a byte (docs/
 
 `slices_of` gives each agent's block of a joint row (observations, actions) from the per-agent sizes;
 `encoder_inputs` lays a sampled batch out as the scripts' networks read it (tank: the images once per batch).
+A tank batch's observations come out of the buffer as `StoredObservations` (the image planes as bytes), and
+`encoder_inputs` turns their bytes straight into the float images the CNN reads: one pass over the images
+instead of three (float rows, then the channels-last copy; docs/matd3.md#cost).
 """
 
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 import torch
@@ -22,18 +25,41 @@ def slices_of(sizes: Sequence[int]) -> list[slice]:
     return [slice(int(end - size), int(end)) for size, end in zip(sizes, ends)]
 
 
+class StoredObservations(NamedTuple):
+    """A sampled batch of joint observations with binary parts (tank), as the buffer stores them, on the device.
+
+    `dense` (B, n_agents * dense_size) float32: each agent's non-binary part (tank: its unit features) in turn;
+    `binary` (B, n_agents, binary_size) uint8: each agent's binary part (tank: its image planes), 0 or 1.
+    `joint_rows()` gives the env's flat rows; `encoder_inputs` reads the parts without making them.
+    """
+
+    dense: torch.Tensor
+    binary: torch.Tensor
+
+    def joint_rows(self) -> torch.Tensor:
+        """The joint observations (B, joint_obs) as the env gave them: each agent's dense part, then its binary part."""
+        batch_size, n_agents, _ = self.binary.shape
+        per_agent = torch.cat([self.dense.view(batch_size, n_agents, -1), self.binary.float()], 2)
+        return per_agent.view(batch_size, -1)
+
+
 class ReplayBuffer:
     """Transitions of all agents as joint rows; each observation is stored once, binary image planes as bits.
 
     Row r holds copy k's joint observation of one step, r = (step * num_envs + k) % capacity. Its next
     observation is row r + num_envs, except for the newest step (kept in `latest_next_obs`) and for
     transitions that ended an episode (their real last observation is kept in `final_obs`). The
-    observation part of agent j sized `binary_sizes[j]` at its end holds only 0 and 1 (tank images).
+    observation part of agent j sized `binary_sizes[j]` at its end holds only 0 and 1 (tank images); where
+    there are such parts every agent's observation and binary part have one size (a tank team), and `sample`
+    gives the observations as `StoredObservations`.
     """
 
     def __init__(self, capacity: int, observation_sizes: Sequence[int], binary_sizes: Sequence[int],
                  joint_action_size: int, n_agents: int, num_envs: int, device: str | torch.device):
         capacity = -(-capacity // num_envs) * num_envs  # whole steps: the next observation is num_envs rows on
+        if any(binary_sizes) and (len(set(observation_sizes)) > 1 or len(set(binary_sizes)) > 1):
+            raise ValueError(f"binary observation parts need one observation size and one binary size for all "
+                             f"agents; got {list(observation_sizes)} and {list(binary_sizes)}")
         self.capacity, self.num_envs, self.device, self.size, self.pos = capacity, num_envs, device, 0, 0
         self.dense_slices, self.binary_slices, self.bit_slices = [], [], []
         start, dense, bits = 0, 0, 0
@@ -54,10 +80,11 @@ class ReplayBuffer:
         self.actions = np.zeros((capacity, joint_action_size), dtype=np.float32)
         self.rewards = np.zeros((capacity, n_agents), dtype=np.float32)
         self.terminations = np.zeros((capacity, n_agents), dtype=np.float32)
-        self.latest_next_obs = np.zeros((num_envs, self.joint_obs_size), dtype=np.float32)
+        self.latest_next_obs = (self.dense[:num_envs].copy(), self.bits[:num_envs].copy())  # packed, like the rows
         self.final_obs = {}  # row -> packed real last observation of an episode that ended there
         self.has_final_obs = np.zeros(capacity, dtype=bool)
         self.has_bits = bits > 0  # MPE: no binary parts, the dense rows are the observations
+        self.n_agents, self.binary_size = n_agents, max(binary_sizes, default=0)
 
     @classmethod
     def for_envs(cls, capacity: int, envs, device: str | torch.device) -> "ReplayBuffer":
@@ -67,24 +94,22 @@ class ReplayBuffer:
                    envs.num_envs, device)
 
     def pack(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Joint observations (N, joint_obs) -> (dense floats, packed bits); refuses non-binary image values."""
+        """Joint observations (N, joint_obs) -> (dense floats, packed bits), new arrays; refuses non-binary image values."""
         if not self.has_bits:
-            return obs, self.bits[: len(obs)]
+            return np.array(obs, dtype=np.float32), self.bits[: len(obs)]
         dense = np.concatenate([obs[:, source] for source, _ in self.dense_slices], 1)
         binary = [obs[:, s] for s in self.binary_slices]
         if not all(((b == 0.0) | (b == 1.0)).all() for b in binary):
             raise ValueError("observation values stored as bits must be 0 or 1")
         return dense, np.concatenate([np.packbits(b.astype(np.uint8), axis=1) for b in binary], 1)
 
-    def unpack(self, dense: np.ndarray, bits: np.ndarray) -> np.ndarray:
-        """The inverse of `pack`: (dense floats, packed bits) -> joint observations (N, joint_obs)."""
+    def stored_observations(self, dense: np.ndarray, bits: np.ndarray) -> torch.Tensor | StoredObservations:
+        """Packed rows (dense floats, bits) -> what `sample` gives: MPE's float rows, tank's bits as bytes."""
+        as_tensor = lambda array: torch.as_tensor(array, device=self.device)
         if not self.has_bits:
-            return dense
-        obs = np.empty((len(dense), self.joint_obs_size), dtype=np.float32)
-        for (target, source), binary, packed in zip(self.dense_slices, self.binary_slices, self.bit_slices):
-            obs[:, target] = dense[:, source]
-            obs[:, binary] = np.unpackbits(bits[:, packed], axis=1, count=binary.stop - binary.start)
-        return obs
+            return as_tensor(dense)
+        binary = np.unpackbits(bits.reshape(len(bits), self.n_agents, -1), axis=2, count=self.binary_size)
+        return StoredObservations(as_tensor(dense), as_tensor(binary))
 
     def add(self, obs: np.ndarray, real_next_obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
             terminations: np.ndarray, episode_ended: np.ndarray) -> None:
@@ -99,43 +124,56 @@ class ReplayBuffer:
         self.actions[rows], self.rewards[rows], self.terminations[rows] = actions, rewards, terminations
         for k in np.flatnonzero(episode_ended):  # the next row holds the next episode's first observation
             self.final_obs[int(rows[k])] = self.pack(real_next_obs[k : k + 1])
-        self.latest_next_obs[:] = real_next_obs
+        self.latest_next_obs = self.pack(real_next_obs)
         self.pos = (self.pos + self.num_envs) % self.capacity
         self.size = min(self.size + self.num_envs, self.capacity)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
-        """(obs, next_obs, actions) as (B, joint) tensors, (rewards, terminations) as (n_agents, B)."""
+    def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[torch.Tensor | StoredObservations, ...]:
+        """(obs, next_obs) as (B, joint_obs) tensors (MPE) or `StoredObservations` (tank), actions as (B, joint),
+        (rewards, terminations) as (n_agents, B)."""
         rows = rng.integers(0, self.size, size=batch_size)
-        obs = self.unpack(self.dense[rows], self.bits[rows])
         next_rows = (rows + self.num_envs) % self.capacity
-        next_obs = self.unpack(self.dense[next_rows], self.bits[next_rows])
+        next_dense, next_bits = self.dense[next_rows], self.bits[next_rows]  # copies: replaced below where needed
         newest_start = (self.pos - self.num_envs) % self.capacity
-        newest = (rows >= newest_start) & (rows < newest_start + self.num_envs)
-        next_obs[newest] = self.latest_next_obs[rows[newest] % self.num_envs]
+        newest = np.flatnonzero((rows >= newest_start) & (rows < newest_start + self.num_envs))
+        latest_dense, latest_bits = self.latest_next_obs
+        next_dense[newest], next_bits[newest] = latest_dense[rows[newest] % self.num_envs], latest_bits[rows[newest] % self.num_envs]
         ended = np.flatnonzero(self.has_final_obs[rows])
         if len(ended):
             finals = [self.final_obs[row] for row in rows[ended].tolist()]
-            next_obs[ended] = self.unpack(np.concatenate([d for d, _ in finals]), np.concatenate([b for _, b in finals]))
+            next_dense[ended] = np.concatenate([dense for dense, _ in finals])
+            next_bits[ended] = np.concatenate([bits for _, bits in finals])
         as_tensor = lambda array: torch.as_tensor(array, device=self.device)
         # rewards and terminations agent-first, (n_agents, B), like the critics' outputs
-        return (as_tensor(obs), as_tensor(next_obs), as_tensor(self.actions[rows]),
+        return (self.stored_observations(self.dense[rows], self.bits[rows]),
+                self.stored_observations(next_dense, next_bits), as_tensor(self.actions[rows]),
                 as_tensor(self.rewards[rows]).T, as_tensor(self.terminations[rows]).T)
 
 
-def encoder_inputs(joint_obs: torch.Tensor, obs_slices: Sequence[slice], encoder: torch.nn.Module):
-    """A sampled batch (B, joint_obs) as the networks read it: (each agent's input for its actor, the critics' input).
+def encoder_inputs(joint_obs: torch.Tensor | StoredObservations, obs_slices: Sequence[slice],
+                   encoder: torch.nn.Module):
+    """A sampled batch as the networks read it: (each agent's input for its actor, the critics' input).
 
-    MPE (`encoder` is the identity): slices of the joint observation (views). Tank (the scripts' `Encoder`):
-    each tank's unit features and image, with the images (the part the CNN sees, `Encoder.split`) copied once
-    per batch into one channels-last (B, H, W, C) block per tank, (n, B, C, H, W) in all. The CPU convolutions
-    are faster on that layout, and every encoder of the update reads the one copy instead of copying a strided
-    view of the rows at every call, forward and backward (docs/matd3.md#tank). Every network reading the flat
-    batch (`[joint_obs[:, s] for s in obs_slices], joint_obs`) gives the same values (tests/test_tank_update.py).
+    MPE (`encoder` is the identity): slices of the joint observation (B, joint_obs), views. Tank (the scripts'
+    `Encoder`, with its `n_features`, `image_shape` and `seen_side`): each tank's unit features and image, the
+    images (the part the CNN sees, `Encoder.split`) made once per batch into one channels-last (B, H, W, C)
+    float block per tank, (n, B, C, H, W) in all. The CPU convolutions are faster on that layout, and every
+    encoder of the update reads the one block instead of copying a strided view of the rows at every call,
+    forward and backward (docs/matd3.md#tank). From the buffer's `StoredObservations` the block is made from
+    the bytes in one pass; from flat float rows (B, joint_obs) it is copied out of them. Either gives the
+    numbers every network reading the flat batch (`[joint_obs[:, s] for s in obs_slices], joint_obs`) gives
+    (tests/test_tank_update.py).
     """
     if isinstance(encoder, torch.nn.Identity):
         return [joint_obs[:, s] for s in obs_slices], joint_obs
     n_agents = len(obs_slices)
-    units, images = encoder.split(joint_obs.reshape(-1, joint_obs.shape[1] // n_agents))  # (B * n) rows, views
-    units, images = units.unflatten(0, (-1, n_agents)).transpose(0, 1), images.unflatten(0, (-1, n_agents))
-    images = images.permute(1, 0, 3, 4, 2).contiguous().permute(0, 1, 4, 2, 3)  # (n, B, C, H, W) channels-last
+    if isinstance(joint_obs, StoredObservations):
+        side = encoder.seen_side
+        units = joint_obs.dense.unflatten(1, (n_agents, encoder.n_features)).transpose(0, 1)  # (n, B, F), a view
+        images = joint_obs.binary.unflatten(2, encoder.image_shape)[..., :side, :side]  # (B, n, C, H, W) bytes
+    else:
+        units, images = encoder.split(joint_obs.reshape(-1, joint_obs.shape[1] // n_agents))  # (B * n) rows, views
+        units, images = units.unflatten(0, (-1, n_agents)).transpose(0, 1), images.unflatten(0, (-1, n_agents))
+    # (n, B, H, W, C) in memory, read as (n, B, C, H, W): channels-last; bytes are laid out before they become floats
+    images = images.permute(1, 0, 3, 4, 2).contiguous().float().permute(0, 1, 4, 2, 3)
     return [(units[j], images[j]) for j in range(n_agents)], (units, images)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from cleanrl_marl.buffers import ReplayBuffer
+from cleanrl_marl.buffers import ReplayBuffer, StoredObservations
 from cleanrl_marl.envs import make_env
 
 
@@ -46,12 +46,19 @@ def test_replay_buffer_stores_images_as_bits_and_each_observation_once():
         transitions += [(obs[k].copy(), real_next[k].copy()) for k in range(2)]
         obs = next_obs
     sampled_obs, sampled_next, *_ = rb.sample(200, np.random.default_rng(1))
+    assert isinstance(sampled_obs, StoredObservations) and sampled_obs.binary.dtype == torch.uint8
+    assert sampled_obs.dense.shape == (200, 6) and sampled_obs.binary.shape == (200, 2, 10)
     expected = {tuple(o): n for o, n in transitions}
-    for o, n in zip(sampled_obs.numpy(), sampled_next.numpy()):
+    for o, n in zip(sampled_obs.joint_rows().numpy(), sampled_next.joint_rows().numpy()):
         np.testing.assert_array_equal(n, expected[tuple(o)])
     with pytest.raises(ValueError, match="0 or 1"):
         rb.add(np.full((2, 26), 0.5, np.float32), obs, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)),
                episode_ended=np.zeros(2, bool))
+
+
+def test_replay_buffer_with_binary_parts_needs_one_observation_size():
+    with pytest.raises(ValueError, match=r"one observation size.*\[13, 12\] and \[10, 10\]"):
+        ReplayBuffer(8, [13, 12], [10, 10], joint_action_size=2, n_agents=2, num_envs=2, device="cpu")
 
 
 def test_replay_buffer_too_large_for_the_ram_fails_at_once_with_advice():

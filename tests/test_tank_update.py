@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from cleanrl_marl import m2atd3, maddpg, mastd3, matd3, mathd3
-from cleanrl_marl.buffers import encoder_inputs, slices_of
+from cleanrl_marl.buffers import ReplayBuffer, StoredObservations, encoder_inputs, slices_of
 from cleanrl_marl.envs import make_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,6 +31,12 @@ def tank_obs(envs, batch=6, seed=0):
     for s in matd3.slices_of(envs.observation_sizes):
         obs[:, s.start : s.start + n_features] = torch.randn(batch, n_features, generator=g)
     return obs
+
+
+def stored(envs, flat):
+    """Flat tank rows (B, joint_obs) as the buffer's `sample` gives them: packed and made bytes by its own code."""
+    rb = ReplayBuffer.for_envs(len(flat), envs, "cpu")
+    return rb.stored_observations(*rb.pack(flat.cpu().numpy()))
 
 
 def plain_encoding(encoder, obs):
@@ -77,6 +83,20 @@ def test_encoder_inputs_give_the_plain_encodings(script, envs):
             torch.testing.assert_close(actor(agent_input), actor(obs[:, s]), rtol=1e-5, atol=1e-6)
 
 
+def test_encoder_inputs_of_the_buffers_bytes_are_those_of_the_flat_rows(envs):
+    layout, slices = envs.observation_layouts[0], slices_of(envs.observation_sizes)
+    encoder = matd3.Encoder(layout.n_features, layout.image_shape, width=8)
+    flat = tank_obs(envs)
+    as_stored = stored(envs, flat)
+    assert isinstance(as_stored, StoredObservations) and torch.equal(as_stored.joint_rows(), flat)
+    (agent_bytes, (units_bytes, images_bytes)) = encoder_inputs(as_stored, slices, encoder)
+    (agent_rows, (units_rows, images_rows)) = encoder_inputs(flat, slices, encoder)
+    assert torch.equal(units_bytes, units_rows) and torch.equal(images_bytes, images_rows)
+    assert images_bytes.dtype == torch.float32 and images_bytes[1].is_contiguous(memory_format=torch.channels_last)
+    for (units_j, image_j), (units_k, image_k) in zip(agent_bytes, agent_rows):
+        assert torch.equal(units_j, units_k) and torch.equal(image_j, image_k)
+
+
 def test_encoder_inputs_of_mpe_are_the_batch_itself():
     obs = torch.randn(4, 14)
     slices = slices_of([3, 11])
@@ -103,10 +123,12 @@ def tank_learner(script, envs, device="cpu"):
 
 
 def tank_batch(envs, device="cpu", batch=8):
+    """A batch as the buffer's `sample` gives it: the observations as `StoredObservations`."""
     g = torch.Generator().manual_seed(1)
-    return tuple(t.to(device) for t in (
-        tank_obs(envs, batch, seed=2), tank_obs(envs, batch, seed=3), torch.rand(batch, 9, generator=g) * 2 - 1,
-        torch.randn(3, batch, generator=g), torch.zeros(3, batch)))
+    observations = [stored(envs, tank_obs(envs, batch, seed=seed)) for seed in (2, 3)]
+    return (*[StoredObservations(*(part.to(device) for part in o)) for o in observations],
+            *(t.to(device) for t in (torch.rand(batch, 9, generator=g) * 2 - 1, torch.randn(3, batch, generator=g),
+                                     torch.zeros(3, batch))))
 
 
 def parameters(nets):
@@ -122,9 +144,9 @@ def test_the_tank_update_is_the_plain_update_up_to_rounding(script, envs, monkey
     results = []
     for fast in (True, False):
         args, nets = tank_learner(script, envs)
-        if not fast:  # every network reads the flat batch, as MPE's do
-            monkeypatch.setattr(script, "encoder_inputs",
-                                lambda obs, slices, encoder: ([obs[:, s] for s in slices], obs))
+        if not fast:  # every network reads the flat rows, as MPE's do
+            monkeypatch.setattr(script, "encoder_inputs", lambda obs, slices, encoder: (
+                [obs.joint_rows()[:, s] for s in slices], obs.joint_rows()))
         torch.manual_seed(5)
         slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
         for index in (1, 0):
