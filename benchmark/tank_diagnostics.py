@@ -161,8 +161,7 @@ def check_critic(path: str, lr: float, zero_image: bool, updates: int) -> None:
     checkpoint = load_checkpoint(path)
     envs = make_eval_env(checkpoint, 8)
     n, layout, joint_action = envs.num_agents, envs.observation_layouts[0], sum(envs.action_sizes)
-    image_size = int(np.prod(layout.image_shape))
-    buffer = ReplayBuffer(40_000, envs.observation_sizes, [image_size] * n, joint_action, n, 8, "cpu")
+    buffer = ReplayBuffer(40_000, envs.observation_sizes, layout.image_shape, joint_action, n, 8, "cpu")
     obs = envs.reset(seed=0)
     for _ in range(2_500):
         actions = rng.uniform(-1, 1, (8, joint_action)).astype(np.float32)

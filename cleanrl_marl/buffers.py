@@ -29,7 +29,8 @@ class StoredObservations(NamedTuple):
     """A sampled batch of joint observations with binary parts (tank), as the buffer stores them, on the device.
 
     `dense` (B, n_agents * dense_size) float32: each agent's non-binary part (tank: its unit features) in turn;
-    `binary` (B, n_agents, binary_size) uint8: each agent's binary part (tank: its image planes), 0 or 1.
+    `binary` (B, n_agents, *pixels, channels) uint8: each agent's binary part (tank: its image planes, 0 or 1),
+    pixel-major (channels last), the order the buffer keeps it in and the CPU convolutions read fastest.
     `joint_rows()` gives the env's flat rows; `encoder_inputs` reads the parts without making them.
     """
 
@@ -38,9 +39,9 @@ class StoredObservations(NamedTuple):
 
     def joint_rows(self) -> torch.Tensor:
         """The joint observations (B, joint_obs) as the env gave them: each agent's dense part, then its binary part."""
-        batch_size, n_agents, _ = self.binary.shape
-        per_agent = torch.cat([self.dense.view(batch_size, n_agents, -1), self.binary.float()], 2)
-        return per_agent.view(batch_size, -1)
+        batch_size, n_agents = self.binary.shape[:2]
+        binary = self.binary.movedim(-1, 2).flatten(2)  # (B, n, channels * pixels), the env's order
+        return torch.cat([self.dense.view(batch_size, n_agents, -1), binary.float()], 2).view(batch_size, -1)
 
 
 class ReplayBuffer:
@@ -48,28 +49,25 @@ class ReplayBuffer:
 
     Row r holds copy k's joint observation of one step, r = (step * num_envs + k) % capacity. Its next
     observation is row r + num_envs, except for the newest step (kept in `latest_next_obs`) and for
-    transitions that ended an episode (their real last observation is kept in `final_obs`). The
-    observation part of agent j sized `binary_sizes[j]` at its end holds only 0 and 1 (tank images); where
-    there are such parts every agent's observation and binary part have one size (a tank team), and `sample`
-    gives the observations as `StoredObservations`.
+    transitions that ended an episode (their real last observation is kept in `final_obs`). With a
+    `binary_shape` (tank: the image's (channels, height, width)), every agent's observation has one size
+    and ends with a part of that shape that holds only 0 and 1: it is stored as bits, pixel-major, and
+    `sample` gives the observations as `StoredObservations`.
     """
 
-    def __init__(self, capacity: int, observation_sizes: Sequence[int], binary_sizes: Sequence[int],
+    def __init__(self, capacity: int, observation_sizes: Sequence[int], binary_shape: Sequence[int] | None,
                  joint_action_size: int, n_agents: int, num_envs: int, device: str | torch.device):
         capacity = -(-capacity // num_envs) * num_envs  # whole steps: the next observation is num_envs rows on
-        if any(binary_sizes) and (len(set(observation_sizes)) > 1 or len(set(binary_sizes)) > 1):
-            raise ValueError(f"binary observation parts need one observation size and one binary size for all "
-                             f"agents; got {list(observation_sizes)} and {list(binary_sizes)}")
+        if binary_shape is not None and len(set(observation_sizes)) > 1:
+            raise ValueError(f"binary observation parts need one observation size for all agents; "
+                             f"got {list(observation_sizes)}")
         self.capacity, self.num_envs, self.device, self.size, self.pos = capacity, num_envs, device, 0, 0
-        self.dense_slices, self.binary_slices, self.bit_slices = [], [], []
-        start, dense, bits = 0, 0, 0
-        for obs_size, binary_size in zip(observation_sizes, binary_sizes):
-            dense_size, packed_size = obs_size - binary_size, -(-binary_size // 8)
-            self.dense_slices.append((slice(start, start + dense_size), slice(dense, dense + dense_size)))
-            self.binary_slices.append(slice(start + dense_size, start + obs_size))
-            self.bit_slices.append(slice(bits, bits + packed_size))
-            start, dense, bits = start + obs_size, dense + dense_size, bits + packed_size
-        self.joint_obs_size = start
+        self.n_agents, self.joint_obs_size = n_agents, sum(observation_sizes)
+        self.has_bits = binary_shape is not None  # MPE: no binary parts, the dense rows are the observations
+        self.binary_shape = tuple(binary_shape or ())
+        self.binary_size = int(np.prod(self.binary_shape)) if self.has_bits else 0
+        dense = self.joint_obs_size - n_agents * self.binary_size
+        bits = n_agents * -(-self.binary_size // 8)
         needed = capacity * (4 * (dense + joint_action_size + 2 * n_agents) + bits)
         available = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
         if needed > 0.8 * available:  # fail now with advice, not later with the OOM killer
@@ -83,33 +81,35 @@ class ReplayBuffer:
         self.latest_next_obs = (self.dense[:num_envs].copy(), self.bits[:num_envs].copy())  # packed, like the rows
         self.final_obs = {}  # row -> packed real last observation of an episode that ended there
         self.has_final_obs = np.zeros(capacity, dtype=bool)
-        self.has_bits = bits > 0  # MPE: no binary parts, the dense rows are the observations
-        self.n_agents, self.binary_size = n_agents, max(binary_sizes, default=0)
 
     @classmethod
     def for_envs(cls, capacity: int, envs, device: str | torch.device) -> "ReplayBuffer":
-        """The buffer of a `VecEnv`'s transitions: an agent's image (its `observation_layout`, tank) stored as bits."""
-        binary_sizes = [int(np.prod(layout.image_shape)) if layout else 0 for layout in envs.observation_layouts]
-        return cls(capacity, envs.observation_sizes, binary_sizes, sum(envs.action_sizes), envs.num_agents,
-                   envs.num_envs, device)
+        """The buffer of a `VecEnv`'s transitions: the agents' images (their `observation_layout`, tank) stored as bits."""
+        layout = envs.observation_layouts[0]
+        return cls(capacity, envs.observation_sizes, layout.image_shape if layout else None, sum(envs.action_sizes),
+                   envs.num_agents, envs.num_envs, device)
 
     def pack(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint observations (N, joint_obs) -> (dense floats, packed bits), new arrays; refuses non-binary image values."""
         if not self.has_bits:
             return np.array(obs, dtype=np.float32), self.bits[: len(obs)]
-        dense = np.concatenate([obs[:, source] for source, _ in self.dense_slices], 1)
-        binary = [obs[:, s] for s in self.binary_slices]
-        if not all(((b == 0.0) | (b == 1.0)).all() for b in binary):
+        per_agent = obs.reshape(len(obs), self.n_agents, -1)
+        dense = per_agent[:, :, : -self.binary_size].reshape(len(obs), -1)
+        binary = per_agent[:, :, -self.binary_size :].reshape(len(obs), self.n_agents, *self.binary_shape)
+        binary = np.moveaxis(binary, 2, -1)  # pixel-major: (N, n, *pixels, channels)
+        if not ((binary == 0.0) | (binary == 1.0)).all():
             raise ValueError("observation values stored as bits must be 0 or 1")
-        return dense, np.concatenate([np.packbits(b.astype(np.uint8), axis=1) for b in binary], 1)
+        bits = np.packbits(binary.astype(np.uint8).reshape(len(obs), self.n_agents, -1), axis=2)
+        return dense, bits.reshape(len(obs), -1)
 
     def stored_observations(self, dense: np.ndarray, bits: np.ndarray) -> torch.Tensor | StoredObservations:
         """Packed rows (dense floats, bits) -> what `sample` gives: MPE's float rows, tank's bits as bytes."""
         as_tensor = lambda array: torch.as_tensor(array, device=self.device)
         if not self.has_bits:
             return as_tensor(dense)
+        channels, *pixels = self.binary_shape
         binary = np.unpackbits(bits.reshape(len(bits), self.n_agents, -1), axis=2, count=self.binary_size)
-        return StoredObservations(as_tensor(dense), as_tensor(binary))
+        return StoredObservations(as_tensor(dense), as_tensor(binary.reshape(len(bits), self.n_agents, *pixels, channels)))
 
     def add(self, obs: np.ndarray, real_next_obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
             terminations: np.ndarray, episode_ended: np.ndarray) -> None:
@@ -167,13 +167,14 @@ def encoder_inputs(joint_obs: torch.Tensor | StoredObservations, obs_slices: Seq
     if isinstance(encoder, torch.nn.Identity):
         return [joint_obs[:, s] for s in obs_slices], joint_obs
     n_agents = len(obs_slices)
-    if isinstance(joint_obs, StoredObservations):
+    if isinstance(joint_obs, StoredObservations):  # bytes, pixel-major: (B, n, H, W, C)
         side = encoder.seen_side
         units = joint_obs.dense.unflatten(1, (n_agents, encoder.n_features)).transpose(0, 1)  # (n, B, F), a view
-        images = joint_obs.binary.unflatten(2, encoder.image_shape)[..., :side, :side]  # (B, n, C, H, W) bytes
+        images = joint_obs.binary[:, :, :side, :side].transpose(0, 1)  # (n, B, H, W, C), a view
+        images = images.to(torch.float32, memory_format=torch.contiguous_format)  # one pass: the view made floats
     else:
         units, images = encoder.split(joint_obs.reshape(-1, joint_obs.shape[1] // n_agents))  # (B * n) rows, views
         units, images = units.unflatten(0, (-1, n_agents)).transpose(0, 1), images.unflatten(0, (-1, n_agents))
-    # (n, B, H, W, C) in memory, read as (n, B, C, H, W): channels-last; bytes are laid out before they become floats
-    images = images.permute(1, 0, 3, 4, 2).contiguous().float().permute(0, 1, 4, 2, 3)
+        images = images.permute(1, 0, 3, 4, 2).contiguous()  # (n, B, H, W, C)
+    images = images.permute(0, 1, 4, 2, 3)  # read as (n, B, C, H, W): channels-last
     return [(units[j], images[j]) for j in range(n_agents)], (units, images)

@@ -9,7 +9,7 @@ from cleanrl_marl.envs import make_env
 
 
 def test_replay_buffer_wraps_around_and_samples_agent_first():
-    rb = ReplayBuffer(6, [1, 1], [0, 0], joint_action_size=1, n_agents=3, num_envs=2, device="cpu")
+    rb = ReplayBuffer(6, [1, 1], None, joint_action_size=1, n_agents=3, num_envs=2, device="cpu")
     for start in range(0, 8, 2):
         rows = np.arange(start, start + 2, dtype=np.float32)
         rb.add(np.stack([rows, rows], 1), np.stack([rows, rows], 1) + 2, rows[:, None],
@@ -27,7 +27,7 @@ def test_replay_buffer_wraps_around_and_samples_agent_first():
 def test_replay_buffer_stores_images_as_bits_and_each_observation_once():
     """Two agents with 3 dense values and a 10-value binary image each, 2 env copies; copy 1's episode ends."""
     rng = np.random.default_rng(0)
-    rb = ReplayBuffer(8, [13, 13], [10, 10], joint_action_size=2, n_agents=2, num_envs=2, device="cpu")
+    rb = ReplayBuffer(8, [13, 13], (10,), joint_action_size=2, n_agents=2, num_envs=2, device="cpu")
     assert rb.dense.shape == (8, 6) and rb.bits.shape == (8, 4) and rb.bits.dtype == np.uint8
 
     def observation():
@@ -47,7 +47,7 @@ def test_replay_buffer_stores_images_as_bits_and_each_observation_once():
         obs = next_obs
     sampled_obs, sampled_next, *_ = rb.sample(200, np.random.default_rng(1))
     assert isinstance(sampled_obs, StoredObservations) and sampled_obs.binary.dtype == torch.uint8
-    assert sampled_obs.dense.shape == (200, 6) and sampled_obs.binary.shape == (200, 2, 10)
+    assert sampled_obs.dense.shape == (200, 6) and sampled_obs.binary.shape == (200, 2, 10)  # no pixels: 10 channels
     expected = {tuple(o): n for o, n in transitions}
     for o, n in zip(sampled_obs.joint_rows().numpy(), sampled_next.joint_rows().numpy()):
         np.testing.assert_array_equal(n, expected[tuple(o)])
@@ -56,14 +56,27 @@ def test_replay_buffer_stores_images_as_bits_and_each_observation_once():
                episode_ended=np.zeros(2, bool))
 
 
+def test_sampled_images_are_bytes_pixel_major():
+    """One agent, 2 dense values and a (2 channels, 3 x 3) binary image: binary[b, 0, y, x, c] = image[c, y, x]."""
+    rb = ReplayBuffer(2, [20], (2, 3, 3), joint_action_size=1, n_agents=1, num_envs=1, device="cpu")
+    image = (np.arange(18).reshape(2, 3, 3) % 3 == 0).astype(np.float32)
+    obs = np.concatenate([[0.5, -2.0], image.ravel()])[None].astype(np.float32)
+    rb.add(obs, obs, np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)), episode_ended=np.zeros(1, bool))
+    sampled, *_ = rb.sample(1, np.random.default_rng(0))
+    assert sampled.binary.dtype == torch.uint8 and sampled.binary.shape == (1, 1, 3, 3, 2)
+    np.testing.assert_array_equal(sampled.binary[0, 0].numpy(), image.transpose(1, 2, 0))
+    np.testing.assert_array_equal(sampled.dense.numpy(), [[0.5, -2.0]])
+    np.testing.assert_array_equal(sampled.joint_rows().numpy(), obs)
+
+
 def test_replay_buffer_with_binary_parts_needs_one_observation_size():
-    with pytest.raises(ValueError, match=r"one observation size.*\[13, 12\] and \[10, 10\]"):
-        ReplayBuffer(8, [13, 12], [10, 10], joint_action_size=2, n_agents=2, num_envs=2, device="cpu")
+    with pytest.raises(ValueError, match=r"one observation size for all agents; got \[13, 12\]"):
+        ReplayBuffer(8, [13, 12], (10,), joint_action_size=2, n_agents=2, num_envs=2, device="cpu")
 
 
 def test_replay_buffer_too_large_for_the_ram_fails_at_once_with_advice():
     with pytest.raises(MemoryError, match="lower --buffer-size"):
-        ReplayBuffer(10**12, [100], [0], joint_action_size=1, n_agents=1, num_envs=1, device="cpu")
+        ReplayBuffer(10**12, [100], None, joint_action_size=1, n_agents=1, num_envs=1, device="cpu")
 
 
 @pytest.mark.parametrize("env_id, binary", [("simple_speaker_listener", False), ("tank_scoring", True)])
