@@ -12,6 +12,8 @@ instead of three (float rows, then the channels-last copy; docs/matd3.md#cost).
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 from typing import NamedTuple, Sequence
 
@@ -23,6 +25,24 @@ def slices_of(sizes: Sequence[int]) -> list[slice]:
     """Consecutive slices for blocks of the given sizes: [3, 11] -> [slice(0, 3), slice(3, 14)]."""
     ends = np.cumsum(sizes)
     return [slice(int(end - size), int(end)) for size, end in zip(sizes, ends)]
+
+
+def keep_freed_memory() -> None:
+    """Ask glibc's malloc to keep freed memory in the process instead of returning it to the system.
+
+    Every update makes and frees tens of MB (the sampled batch, the activations and gradients). With
+    glibc's default, adaptive thresholds the process gave that memory back after an update and faulted it
+    in again at the next: measured in a default tank run, 4,700 page faults an update and about 6% of the
+    run's time (docs/matd3.md#cost). Allocations up to 32 MB (glibc's maximum) now come from the heap, and
+    up to 1 GB of freed heap is kept. Process-wide; it changes no result. Elsewhere than glibc: nothing.
+    """
+    libc_name = ctypes.util.find_library("c")
+    libc = ctypes.CDLL(libc_name) if libc_name else None
+    if libc is None or not hasattr(libc, "mallopt") or not hasattr(libc, "gnu_get_libc_version"):
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3  # glibc's malloc.h
+    libc.mallopt(m_mmap_threshold, 32 * 2**20)
+    libc.mallopt(m_trim_threshold, 2**30)
 
 
 class StoredObservations(NamedTuple):
@@ -81,6 +101,7 @@ class ReplayBuffer:
         self.latest_next_obs = (self.dense[:num_envs].copy(), self.bits[:num_envs].copy())  # packed, like the rows
         self.final_obs = {}  # row -> packed real last observation of an episode that ended there
         self.has_final_obs = np.zeros(capacity, dtype=bool)
+        keep_freed_memory()  # the batches and the update's tensors are made and freed at every update
 
     @classmethod
     def for_envs(cls, capacity: int, envs, device: str | torch.device) -> "ReplayBuffer":

@@ -1,5 +1,8 @@
 """The replay buffer the scripts share (cleanrl_marl/buffers.py): wrap-around, agent-first samples, bit-packed images."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 import torch
@@ -88,3 +91,28 @@ def test_the_buffer_of_an_env_stores_its_images_as_bits(env_id, binary):
     assert rb.dense.shape[1] == sum(envs.observation_sizes) - sum(image_sizes)
     assert rb.bits.shape[1] == sum(-(-size // 8) for size in image_sizes)
     envs.close()
+
+
+FAULTS_OF_A_THIRD_ROUND = """
+import resource, sys
+import subprocess
+import sys
+
+import numpy as np
+from cleanrl_marl.buffers import keep_freed_memory
+if sys.argv[1] == "keep":
+    keep_freed_memory()
+for round in range(3):  # 15 arrays of 4 MB written, then all freed, as an update's tensors are
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    arrays = [np.ones(2**20, dtype=np.float32) for _ in range(15)]
+    del arrays
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc")
+def test_freed_memory_is_kept_so_the_next_update_does_not_fault_it_in_again():
+    faults = {mode: int(subprocess.run([sys.executable, "-c", FAULTS_OF_A_THIRD_ROUND, mode], capture_output=True,
+                                       text=True, check=True).stdout) for mode in ("default", "keep")}
+    assert faults["default"] > 2_000  # given back and faulted in again, 4 KB a fault (7,150 measured here)
+    assert faults["keep"] < 200
