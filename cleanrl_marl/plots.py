@@ -185,10 +185,13 @@ class Band:
     runs: int
 
 
-def mean_band(curves: Sequence[Curve], confidence: float = CONFIDENCE) -> Band:
+def mean_band(curves: Sequence[Curve], confidence: float = CONFIDENCE,
+              value_range: tuple[float, float] | None = None) -> Band:
     """The mean over runs at each step with a t-interval; runs logged at other steps are interpolated.
 
-    The steps are those of the sparsest run, within the range every run covers."""
+    The steps are those of the sparsest run, within the range every run covers. With `value_range` (where
+    the values can lie, e.g. a rate's 0 to 1) the interval is cut to it: a t-interval over few runs of a
+    rate reaches far past 1."""
     from scipy import stats
 
     if not curves:
@@ -201,7 +204,10 @@ def mean_band(curves: Sequence[Curve], confidence: float = CONFIDENCE) -> Band:
     if len(curves) < 2:
         return Band(steps, mean, mean.copy(), mean.copy(), 1)
     half_width = stats.t.ppf(0.5 + confidence / 2, len(curves) - 1) * values.std(0, ddof=1) / math.sqrt(len(curves))
-    return Band(steps, mean, mean - half_width, mean + half_width, len(curves))
+    low, high = mean - half_width, mean + half_width
+    if value_range is not None:
+        low, high = np.clip(low, *value_range), np.clip(high, *value_range)
+    return Band(steps, mean, low, high, len(curves))
 
 
 # ---------------------------------------------------------------- figures
@@ -219,6 +225,7 @@ class FigureSpec:
     final: str | None = "train"  # a FINAL_VALUES entry, or None for no table
     final_episodes: int | None = None  # default: FINAL_VALUES[final].points
     claims: tuple[str, ...] = ()
+    value_range: tuple[float, float] | None = None  # where the values can lie (rates: 0 to 1); bands are cut there
 
     @property
     def final_key(self) -> str:
@@ -252,7 +259,7 @@ FIGURES = {
     # tank battle: the deterministic team's win rate against each scripted bot over training (no claim of the paper's)
     "battle": FigureSpec("Win rate against the scripted bots (tank battle)",
                          ("eval/bot_easy/win_rate", "eval/bot_hard/win_rate"), "evaluation win rate",
-                         ("env",), ("algorithm",), final=None),
+                         ("env",), ("algorithm",), final=None, value_range=(0.0, 1.0)),
 }
 
 
@@ -404,7 +411,8 @@ def evaluate_figure(summaries: Sequence[RunSummary], spec: FigureSpec, test: str
     result = FigureResult({})
     for panel, panel_runs in group(summaries, spec.panel_by).items():
         lines = line_groups(panel_runs, spec, summaries)
-        result.bands[panel] = {label: mean_band([r.curve(key) for r in runs]) for label, (key, runs) in lines.items()}
+        result.bands[panel] = {label: mean_band([r.curve(key) for r in runs], value_range=spec.value_range)
+                               for label, (key, runs) in lines.items()}
         if spec.final is not None:
             result.finals[panel] = {label: [final_value(r, spec.final_key, spec.episodes) for r in runs]
                                     for label, (_, runs) in lines.items()}
@@ -515,7 +523,8 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
     floors = {panel: float(value) for panel, value in parse_pairs(args.floor, "--floor")}
     spec = FigureSpec(args.title, tuple(args.keys), preset.ylabel, tuple(args.panels), tuple(args.lines),
                       None if args.final == "none" else args.final, args.final_episodes,
-                      tuple(preset.claims if args.claims is None else args.claims) if args.final != "none" else ())
+                      tuple(preset.claims if args.claims is None else args.claims) if args.final != "none" else (),
+                      preset.value_range)
     defaults = dict(parse_pairs(args.defaults, "--defaults"))
     result = evaluate_figure(load_summaries(args.summaries, only, defaults), spec, args.test, strict_claims=args.claims is not None)
     paths = draw_figure(result.bands, args.out / args.name, spec.title, spec.ylabel, floors=floors,

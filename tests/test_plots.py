@@ -270,5 +270,7 @@ def test_the_battle_figure_draws_the_win_rate_against_each_bot(tmp_path):
     bands = result.bands["tank_battle"]
     np.testing.assert_allclose(bands["MATD3 bot easy/win rate"].mean, 0.95, rtol=1e-6)
     np.testing.assert_allclose(bands["MATD3 bot hard/win rate"].mean, 0.4, rtol=1e-6)
+    easy = bands["MATD3 bot easy/win rate"]  # a t-interval over 2 runs: 0.95 +- 0.64, cut to the rates' 0 to 1
+    assert np.all(easy.high == 1.0) and np.all(easy.low > 0.3) and np.all(bands["MATD3 bot hard/win rate"].low == 0.0)
     plots.main(["battle", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
     assert (tmp_path / "out" / "battle.png").exists()
