@@ -98,7 +98,7 @@ class ReplayBuffer:
         self.actions = np.zeros((capacity, joint_action_size), dtype=np.float32)
         self.rewards = np.zeros((capacity, n_agents), dtype=np.float32)
         self.terminations = np.zeros((capacity, n_agents), dtype=np.float32)
-        self.latest_next_obs = (self.dense[:num_envs].copy(), self.bits[:num_envs].copy())  # packed, like the rows
+        self.latest_next_obs = np.zeros((num_envs, self.joint_obs_size), dtype=np.float32)  # packed when sampled
         self.final_obs = {}  # row -> packed real last observation of an episode that ended there
         self.has_final_obs = np.zeros(capacity, dtype=bool)
         keep_freed_memory()  # the batches and the update's tensors are made and freed at every update
@@ -113,7 +113,7 @@ class ReplayBuffer:
     def pack(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Joint observations (N, joint_obs) -> (dense floats, packed bits), new arrays; refuses non-binary image values."""
         if not self.has_bits:
-            return np.array(obs, dtype=np.float32), self.bits[: len(obs)]
+            return np.array(obs, dtype=np.float32), np.zeros((len(obs), 0), dtype=np.uint8)
         per_agent = obs.reshape(len(obs), self.n_agents, -1)
         dense = per_agent[:, :, : -self.binary_size].reshape(len(obs), -1)
         binary = per_agent[:, :, -self.binary_size :].reshape(len(obs), self.n_agents, *self.binary_shape)
@@ -145,7 +145,7 @@ class ReplayBuffer:
         self.actions[rows], self.rewards[rows], self.terminations[rows] = actions, rewards, terminations
         for k in np.flatnonzero(episode_ended):  # the next row holds the next episode's first observation
             self.final_obs[int(rows[k])] = self.pack(real_next_obs[k : k + 1])
-        self.latest_next_obs = self.pack(real_next_obs)
+        self.latest_next_obs[:] = real_next_obs
         self.pos = (self.pos + self.num_envs) % self.capacity
         self.size = min(self.size + self.num_envs, self.capacity)
 
@@ -157,8 +157,8 @@ class ReplayBuffer:
         next_dense, next_bits = self.dense[next_rows], self.bits[next_rows]  # copies: replaced below where needed
         newest_start = (self.pos - self.num_envs) % self.capacity
         newest = np.flatnonzero((rows >= newest_start) & (rows < newest_start + self.num_envs))
-        latest_dense, latest_bits = self.latest_next_obs
-        next_dense[newest], next_bits[newest] = latest_dense[rows[newest] % self.num_envs], latest_bits[rows[newest] % self.num_envs]
+        if len(newest):  # a few rows at most: packed here rather than at every step
+            next_dense[newest], next_bits[newest] = self.pack(self.latest_next_obs[rows[newest] % self.num_envs])
         ended = np.flatnonzero(self.has_final_obs[rows])
         if len(ended):
             finals = [self.final_obs[row] for row in rows[ended].tolist()]

@@ -95,9 +95,6 @@ def test_the_buffer_of_an_env_stores_its_images_as_bits(env_id, binary):
 
 FAULTS_OF_A_THIRD_ROUND = """
 import resource, sys
-import subprocess
-import sys
-
 import numpy as np
 from cleanrl_marl.buffers import keep_freed_memory
 if sys.argv[1] == "keep":
