@@ -16,7 +16,7 @@ import tyro
 from cleanrl_marl.buffers import ReplayBuffer, encoder_inputs, slices_of
 from cleanrl_marl.envs import make_env, train_defaults
 from cleanrl_marl.evaluation import Evaluation, policy_from_actors, save_checkpoint
-from cleanrl_marl.training import Every, RunLog, check_args, exploration_noise, torch_device
+from cleanrl_marl.training import Every, RunLog, check_args, torch_device
 
 
 @dataclass
@@ -79,9 +79,6 @@ class Args:
     """weight of openai/maddpg's penalty on the actors' squared pre-tanh outputs (keeps tanh out of saturation)"""
     exploration_noise: float = 0.1
     """the standard deviation of the Gaussian exploration noise (in units of half the action range)"""
-    exploration_noise_final: Optional[float] = None
-    """the exploration noise at the last env step, reached linearly from --exploration-noise after
-    --learning-starts (None: constant)"""
     learning_starts: int = 25_600
     """env steps of uniformly random actions before learning starts"""
     train_frequency: int = 100
@@ -395,11 +392,10 @@ if __name__ == "__main__":
         if global_step < args.learning_starts:
             actions = rng.uniform(-1.0, 1.0, size=(args.num_envs, joint_action_size)).astype(np.float32)
         else:
-            noise = exploration_noise(args, global_step)  # annealed toward --exploration-noise-final, if set
             with torch.no_grad():
                 obs_tensor = torch.as_tensor(joint_obs, device=device)  # every actor on its agent's observation
                 actions = torch.cat([actor(obs_tensor[:, s]) for actor, s in zip(actors, obs_slices)], 1)
-                actions = (actions + torch.randn_like(actions) * noise).clamp(-1.0, 1.0)
+                actions = (actions + torch.randn_like(actions) * args.exploration_noise).clamp(-1.0, 1.0)
                 actions = actions.cpu().numpy()
 
         # TRY NOT TO MODIFY: execute the game and log data.

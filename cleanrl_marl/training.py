@@ -27,8 +27,7 @@ from cleanrl_marl.evaluation import Evaluation, rollout, save_video
 # the ranges of the arguments every script has; a script names its algorithm's own
 POSITIVE = ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_dim", "encoder_width",
             "train_frequency", "eval_episodes")
-NON_NEGATIVE = ("learning_starts", "eval_interval", "actor_regularization", "checkpoint_interval", "exploration_noise",
-                "exploration_noise_final")
+NON_NEGATIVE = ("learning_starts", "eval_interval", "actor_regularization", "checkpoint_interval", "exploration_noise")
 
 
 def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[str] = (),
@@ -40,7 +39,7 @@ def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[s
         if getattr(args, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
     for name in (*NON_NEGATIVE, *non_negative):
-        if getattr(args, name) is not None and getattr(args, name) < 0:  # None: an optional field left unset
+        if getattr(args, name) < 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
     for name in unit:
         if not 0.0 <= getattr(args, name) <= 1.0:
@@ -49,17 +48,6 @@ def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[s
         from cleanrl_marl.opponents import check_schedule  # tank battle only: tank is there
 
         check_schedule(args.opponent, args.checkpoint_interval, args.num_envs)
-
-
-def exploration_noise(args: Any, global_step: int) -> float:
-    """The exploration noise's standard deviation at ``global_step``: ``args.exploration_noise``, or, with
-    ``args.exploration_noise_final`` set, the straight line from it at ``args.learning_starts`` to the final
-    value at ``args.total_timesteps``."""
-    if args.exploration_noise_final is None:
-        return args.exploration_noise
-    span = max(1, args.total_timesteps - args.learning_starts)
-    progress = min(1.0, max(0.0, (global_step - args.learning_starts) / span))
-    return args.exploration_noise + progress * (args.exploration_noise_final - args.exploration_noise)
 
 
 def torch_device(cuda: bool) -> torch.device:

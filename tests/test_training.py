@@ -8,7 +8,7 @@ import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from cleanrl_marl.envs import EpisodeStats
-from cleanrl_marl.training import NON_NEGATIVE, POSITIVE, Every, RunLog, check_args, exploration_noise
+from cleanrl_marl.training import NON_NEGATIVE, POSITIVE, Every, RunLog, check_args
 
 
 def args_of(**changes):
@@ -27,25 +27,6 @@ def test_check_args_names_the_flag_out_of_its_range():
         check_args(args_of(policy_noise=-0.1), non_negative=("policy_noise",))
     with pytest.raises(ValueError, match=r"--alpha must be in \[0, 1\], got 1.5"):
         check_args(args_of(alpha=1.5), unit=("alpha",))
-
-
-def test_check_args_leaves_an_unset_optional_field_alone_and_checks_a_set_one():
-    check_args(args_of(exploration_noise_final=None))
-    with pytest.raises(ValueError, match="--exploration-noise-final must be >= 0, got -0.05"):
-        check_args(args_of(exploration_noise_final=-0.05))
-
-
-def test_exploration_noise_is_constant_unless_a_final_value_is_set():
-    constant = types.SimpleNamespace(exploration_noise=0.3, exploration_noise_final=None, learning_starts=1_000,
-                                     total_timesteps=11_000)
-    assert [exploration_noise(constant, step) for step in (0, 5_000, 11_000)] == [0.3, 0.3, 0.3]
-    annealed = types.SimpleNamespace(**{**vars(constant), "exploration_noise_final": 0.1})
-    # the straight line from 0.3 at learning_starts to 0.1 at total_timesteps, flat outside it
-    assert exploration_noise(annealed, 0) == pytest.approx(0.3)
-    assert exploration_noise(annealed, 1_000) == pytest.approx(0.3)
-    assert exploration_noise(annealed, 6_000) == pytest.approx(0.2)
-    assert exploration_noise(annealed, 11_000) == pytest.approx(0.1)
-    assert exploration_noise(annealed, 20_000) == pytest.approx(0.1)
 
 
 def test_every_is_due_once_per_multiple_and_never_at_zero():
