@@ -69,7 +69,7 @@ class EnvSpec:
 TANK_TRAIN_DEFAULTS = {
     "total_timesteps": 120_000, "actor_learning_rate": 5e-4, "critic_learning_rate": 5e-4,
     "batch_size": 512, "hidden_dim": 128, "buffer_size": 120_000, "learning_starts": 5_000,
-    "train_frequency": 40, "exploration_noise": 0.3, "eval_interval": 5_000, "eval_episodes": 20,
+    "train_frequency": 30, "exploration_noise": 0.3, "eval_interval": 5_000, "eval_episodes": 20,
     "actor_regularization": 1e-3, "torch_threads": 2,
     # the critics learn what a move into a wall does only if they see that move: with the paper's
     # mask (--action-mask) they see the masked action, the actor's push into the wall is unknown
