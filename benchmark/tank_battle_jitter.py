@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import argparse
 
+import torch
+
 from cleanrl_marl.envs import make_env
-from cleanrl_marl.evaluation import load_checkpoint, outcome_rates, rollout
+from cleanrl_marl.evaluation import INFERENCE_THREADS, load_checkpoint, outcome_rates, rollout
 from cleanrl_marl.opponents import BOT_OPPONENTS
 from tank.env import shipped_scenario
 from tank.scenario import load_scenario
@@ -30,6 +32,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=20_000)
     parser.add_argument("--bots", nargs="+", default=list(BOT_OPPONENTS), choices=BOT_OPPONENTS)
     args = parser.parse_args()
+    torch.set_num_threads(INFERENCE_THREADS)
     for path in args.checkpoints:
         checkpoint = load_checkpoint(path)
         action_mask = checkpoint.args.get("action_mask", True)

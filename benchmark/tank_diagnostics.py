@@ -43,7 +43,7 @@ import numpy as np
 import torch
 
 from cleanrl_marl.buffers import ReplayBuffer
-from cleanrl_marl.evaluation import load_checkpoint, make_eval_env
+from cleanrl_marl.evaluation import INFERENCE_THREADS, load_checkpoint, make_eval_env
 from tank import scoring_v0
 from tank.game import COL_STEP, ROW_STEP, action_direction
 from tank.observation import IMAGE_CHANNELS, WINDOW
@@ -232,6 +232,8 @@ def main() -> None:
     critic.add_argument("--no-image", action="store_true", help="zero the image part of every observation")
     critic.add_argument("--updates", type=int, default=1200)
     args = parser.parse_args()
+    if args.command != "critic":  # playing only (the critic check trains)
+        torch.set_num_threads(INFERENCE_THREADS)
     if args.command == "actions":
         show_actions(args.checkpoint)
     elif args.command == "moves":

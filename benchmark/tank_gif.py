@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import argparse
 
-from cleanrl_marl.evaluation import load_checkpoint, make_eval_env, rollout, save_video
+import torch
+
+from cleanrl_marl.evaluation import INFERENCE_THREADS, load_checkpoint, make_eval_env, rollout, save_video
 
 
 def main() -> None:
@@ -22,6 +24,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=10_000, help="reset seed (10,000: a training run's eval start)")
     parser.add_argument("--opponent", help="tank battle: who drives blue (default: the training opponent)")
     args = parser.parse_args()
+    torch.set_num_threads(INFERENCE_THREADS)
     checkpoint = load_checkpoint(args.checkpoint)
     env = make_eval_env(checkpoint, 1, render_mode="rgb_array", **({"opponent": args.opponent} if args.opponent else {}))
     frames = []

@@ -236,6 +236,13 @@ class Checkpoint:
         return policy_from_actors(self.actors)
 
 
+INFERENCE_THREADS = 1
+"""torch threads of the commands that only play a checkpoint (evaluation, play, the benchmark tools): their
+batches of a few observations gain little from a second thread (20 tank episodes on an idle 2-core machine:
+9.4 s with 2, 10.1 s with 1), and with the cores busy, as beside a training run, two threads that wait for
+each other take ten times as long (182 s against 18 s beside two training runs; docs/tank.md#opponents-self-play)."""
+
+
 def load_checkpoint(path: str | Path) -> Checkpoint:
     """Read a checkpoint written by ``--save-model``; refuse files that carry pickled objects."""
     path = Path(path)
@@ -310,7 +317,10 @@ def main(argv: list[str] | None = None) -> None:
                         help="standard deviation of Gaussian noise on the actions (0: the deterministic policy)")
     parser.add_argument("--opponent", help="tank battle: who drives blue: bot:easy, bot:hard, pool:DIR or a "
                         "checkpoint file (default: the checkpoint's training opponent)")
+    parser.add_argument("--torch-threads", type=int, default=INFERENCE_THREADS,
+                        help=f"torch threads of the policy (default {INFERENCE_THREADS}: fast beside a training run)")
     args = parser.parse_args(argv)
+    torch.set_num_threads(args.torch_threads)
     try:
         episodes = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed, noise=args.noise,
                                        opponent=args.opponent)

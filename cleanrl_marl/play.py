@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from cleanrl_marl.envs import REGISTRY
-from cleanrl_marl.evaluation import Checkpoint, load_checkpoint
+from cleanrl_marl.evaluation import INFERENCE_THREADS, Checkpoint, load_checkpoint
 
 TASKS = {"tank_scoring": "scoring", "tank_battle": "battle"}
 TEAMS = ("red", "blue")
@@ -102,7 +102,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--pretrained", metavar="NAME", help=f"a team that ships with the project instead of a "
                         f"checkpoint file, first in the list: {', '.join(sorted(PRETRAINED))}")
     parser.add_argument("--human-team", choices=TEAMS, default="blue", help="pvai: your team (default blue)")
+    parser.add_argument("--torch-threads", type=int, default=INFERENCE_THREADS,
+                        help=f"torch threads of the trained teams (default {INFERENCE_THREADS}: smooth beside a training run)")
     args, tank_options = parser.parse_known_args(argv)
+    torch.set_num_threads(args.torch_threads)
     if args.pretrained:
         try:
             args.checkpoints.insert(0, str(pretrained_path(args.pretrained)))

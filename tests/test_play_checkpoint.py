@@ -48,7 +48,9 @@ def test_two_checkpoints_play_each_other_and_bad_input_is_refused(battle_checkpo
 
 
 def test_the_shipped_scoring_team_plays_in_the_window_and_collects_points(capsys):
+    torch.set_num_threads(2)
     assert play.main(["aivai", "--pretrained", "scoring", "--headless", "--seed", "1", "--max-steps", "20"]) == 0
+    assert torch.get_num_threads() == 1  # the default --torch-threads: fast beside a training run
     # its deterministic policy far above random play (about 8) on the evaluation start states
     episodes = evaluate_checkpoint(play.pretrained_path("scoring"), eval_episodes=4, seed=10_000)
     assert episodes.team_return.mean() > 100, episodes.team_return
