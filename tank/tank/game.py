@@ -55,7 +55,7 @@ class Tank:
 
     __slots__ = (
         "index", "agent", "team", "row", "col", "facing", "hp", "max_hp", "alive",
-        "cooldown", "move_wait", "unit",
+        "cooldown", "move_wait", "unit", "moved_at",
     )
 
     def __init__(self, index, agent, team, row, col, facing, unit):
@@ -66,6 +66,7 @@ class Tank:
         self.alive = True
         self.cooldown = 0  # steps until it may fire again (0 = ready)
         self.move_wait = 0  # steps until it may move again (0 = may move)
+        self.moved_at = 0  # the game's step count when it last changed tile (its start counts as one)
 
     def __repr__(self):
         return f"Tank({self.agent} at {self.row},{self.col} facing {self.facing} hp {self.hp})"
@@ -253,6 +254,12 @@ class Game:
         width, tanks = self.width, self.tanks
         return self._blocked_table.take([tanks[i].row * width + tanks[i].col for i in indices], axis=0)
 
+    def stalled_steps(self, indices: list[int]) -> list[int]:
+        """For each tank of ``indices``, the steps since it last changed tile (0 right after a move or the
+        reset): rule ``observe_stall``'s count."""
+        tanks, now = self.tanks, self.step_count
+        return [now - tanks[i].moved_at for i in indices]
+
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
         return self._free_at(tank.row, tank.col)
@@ -377,6 +384,7 @@ class Game:
             self._view_upkeep.move_unit(self.views, tank.team, tank.row, tank.col, r, c)
             tank.row, tank.col = r, c
             tank.move_wait = tank.unit.move_interval
+            tank.moved_at = self.step_count + 1  # the count once this step is done: 0 steps stalled then
 
     def _collect_points(self, live: list[Tank]) -> None:
         rules, rewards, points, distances = self.rules, self._rewards, self.points, self._point_distances()

@@ -30,9 +30,10 @@ FEATURE_NAMES = (
     "face_up", "face_right", "face_down", "face_left", "cooldown",
 )
 SLOT_WIDTH = len(FEATURE_NAMES)
-STATUS_NAMES = (  # the own-status slot (rule observe_status), padded with zeros to SLOT_WIDTH
-    "blocked_up", "blocked_right", "blocked_down", "blocked_left", "time_left",
+STATUS_NAMES = (  # the own-status slot (rule observe_status; stalled: rule observe_stall), padded with zeros
+    "blocked_up", "blocked_right", "blocked_down", "blocked_left", "time_left", "stalled",
 )
+STALL_STEPS = 20  # rule observe_stall's unit: 20 steps standing read as 1.0 (and it goes on growing)
 IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
 WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH
@@ -217,6 +218,7 @@ class ObservationBuilder:
         self._own_slot = self.layout.slot_offset("friendly_tanks") // SLOT_WIDTH
         self._first_point_slot = self.layout.slot_offset("points") // SLOT_WIDTH if self.n_points else None
         self._status_offset = self.layout.slot_offset("status") if scenario.rules.observe_status else None
+        self._observe_stall = scenario.rules.observe_stall
         self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
         self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
         self._point_tables: list[list[list[int]]] = []  # game.point_distance_table of each ordered point
@@ -322,7 +324,10 @@ class ObservationBuilder:
             status = features[:, -1]
             status[:, :4] = game.blocked_directions(indices)  # 1 where the wall mask is 0
             status[:, 4] = (game.max_steps - game.step_count) / game.max_steps
-            status[:, 5] = 0.0  # the relative column computed above
+            if self._observe_stall:  # written over the relative column computed above
+                status[:, 5] = np.array(game.stalled_steps(indices), dtype=np.float32) / STALL_STEPS
+            else:
+                status[:, 5] = 0.0
         out = np.empty((k, self._size), dtype=np.float32)
         out[:, :n_features] = features.reshape(k, n_features)
         images = out[:, n_features:].reshape(k, *self._image_shape)

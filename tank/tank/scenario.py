@@ -221,11 +221,18 @@ class Rules:
         False, "1: each observation ends with a status slot: the 4 blocked-direction bits and the fraction of "
         "the episode left"
     )
+    observe_stall: bool = _rule(
+        False, "1: the status slot (observe_status 1) also holds the steps since the tank last moved to another "
+        "tile, over 20; it grows while the tank stands, so a policy stuck in one state sees it change"
+    )
 
     def __post_init__(self) -> None:
         for key, rule in RULES.items():
             object.__setattr__(self, key, _checked(getattr(self, key), rule.type, key, rule.minimum, rule.maximum,
                                                    "Rules"))
+        if self.observe_stall and not self.observe_status:
+            raise ScenarioError("Rules: observe_stall is 1 but observe_status is 0: the stall count is written in "
+                                "the status slot, which observe_status 1 adds")
 
 
 RULES: dict[str, Rule] = {f.name: f.metadata["rule"] for f in dataclasses.fields(Rules)}

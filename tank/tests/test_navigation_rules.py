@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from tank.game import Game
-from tank.observation import SLOT_WIDTH, STATUS_NAMES, ObservationBuilder
+from tank.observation import SLOT_WIDTH, STALL_STEPS, STATUS_NAMES, ObservationBuilder
+from tank.scenario import ScenarioError
 
 # joystick actions [move_x, move_y, shoot]
 UP, RIGHT, DOWN, LEFT, STAY = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1), (0, 0, -1)
@@ -113,3 +115,44 @@ def test_status_slot_holds_the_blocked_bits_of_the_mask_and_the_time_left(make_s
 def test_without_the_rules_the_observation_is_the_paper_s(make_scenario):
     game = Game(make_scenario(WALL_MAP, rules={"active_points": 1}))
     assert [kind for kind, _ in ObservationBuilder(game.scenario).layout.slots] == ["friendly_tanks", "points"]
+
+
+def test_stall_count_grows_while_a_tank_stands_and_restarts_when_it_moves(make_scenario):
+    text = """
+.....
+.SR..
+..S..
+.....
+....P
+"""
+    game = Game(make_scenario(text, rules={"observe_status": 1, "observe_stall": 1, "max_steps": 40}))
+    game.reset(np.random.default_rng(0))
+    builder = ObservationBuilder(game.scenario)
+    stalled_at = builder.layout.slot_offset("status") + STATUS_NAMES.index("stalled")
+
+    def stalled():
+        return builder.observe(game, [0])[0, stalled_at]
+
+    assert stalled() == 0.0  # at the reset
+    # into stone (left), into stone (down), stand, up a tile, into the map edge, right a tile
+    counts = []
+    for move in (LEFT, DOWN, STAY, UP, UP, RIGHT):
+        step(game, move)
+        counts.append(stalled())
+    assert (game.tanks[0].row, game.tanks[0].col) == (0, 3)
+    assert counts == [np.float32(n / STALL_STEPS) for n in (1, 2, 3, 0, 1, 0)]
+    # it goes on growing past 1 (20 steps) while the tank stands: a stuck policy's input does not stop changing
+    for _ in range(25):
+        step(game, STAY)
+    assert stalled() == np.float32(25 / STALL_STEPS)
+
+
+def test_stall_count_needs_the_status_slot_and_is_zero_without_its_rule(make_scenario):
+    with pytest.raises(ScenarioError, match="observe_stall is 1 but observe_status is 0"):
+        make_scenario(WALL_MAP, rules={"observe_stall": 1})
+    game = Game(make_scenario(WALL_MAP, rules={"observe_status": 1}))
+    game.reset(np.random.default_rng(0))
+    builder = ObservationBuilder(game.scenario)
+    for _ in range(3):
+        step(game, STAY)
+    assert builder.observe(game, [0])[0, builder.layout.slot_offset("status") + STATUS_NAMES.index("stalled")] == 0.0
