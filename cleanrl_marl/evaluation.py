@@ -320,6 +320,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--torch-threads", type=int, default=INFERENCE_THREADS,
                         help=f"torch threads of the policy (default {INFERENCE_THREADS}: fast beside a training run)")
     args = parser.parse_args(argv)
+    if args.torch_threads < 1:
+        parser.error(f"--torch-threads must be at least 1, got {args.torch_threads}")
     torch.set_num_threads(args.torch_threads)
     try:
         episodes = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed, noise=args.noise,

@@ -105,6 +105,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--torch-threads", type=int, default=INFERENCE_THREADS,
                         help=f"torch threads of the trained teams (default {INFERENCE_THREADS}: smooth beside a training run)")
     args, tank_options = parser.parse_known_args(argv)
+    if args.torch_threads < 1:
+        parser.error(f"--torch-threads must be at least 1, got {args.torch_threads}")
     torch.set_num_threads(args.torch_threads)
     if args.pretrained:
         try:

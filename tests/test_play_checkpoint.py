@@ -60,6 +60,9 @@ def test_the_shipped_scoring_team_plays_in_the_window_and_collects_points(capsys
     with pytest.raises(SystemExit):
         play.main(["aivai"])
     assert "needs a checkpoint file or --pretrained" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        play.main(["aivai", "--pretrained", "scoring", "--torch-threads", "0"])
+    assert "--torch-threads must be at least 1, got 0" in capsys.readouterr().err
 
 
 def test_pvai_without_a_checkpoint_plays_against_the_shipped_battle_team_which_beats_the_easy_bot(capsys, monkeypatch):
