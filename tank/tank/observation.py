@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .scenario import BRICK, STONE, Scenario
+from .scenario import BRICK, STALL_STEPS, STONE, Scenario
 
 if TYPE_CHECKING:  # game.py imports this module (ViewUpkeep)
     from .game import Bullet, Game
@@ -33,7 +33,6 @@ SLOT_WIDTH = len(FEATURE_NAMES)
 STATUS_NAMES = (  # the own-status slot (rule observe_status; stalled: rule observe_stall), padded with zeros
     "blocked_up", "blocked_right", "blocked_down", "blocked_left", "time_left", "stalled",
 )
-STALL_STEPS = 20  # rule observe_stall's unit: 20 steps standing read as 1.0 (and it goes on growing)
 IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
 WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH

@@ -163,6 +163,7 @@ def _rule(default: Any, description: str, minimum: float | None = None, maximum:
 # Bounds keep every reward and the state finite (a reward is at most REWARD_LIMIT x HP_LIMIT per
 # event) and a step fast (observation slots grow with active_points, the map with MAX_MAP_SIZE).
 REWARD_LIMIT = 1e6
+STALL_STEPS = 20  # rule observe_stall's unit: 20 steps standing read as 1.0 (and it goes on growing)
 MAX_ACTIVE_POINTS = 100
 _R = (-REWARD_LIMIT, REWARD_LIMIT)
 
@@ -223,7 +224,7 @@ class Rules:
     )
     observe_stall: bool = _rule(
         False, "1: the status slot (observe_status 1) also holds the steps since the tank last moved to another "
-        "tile, over 20; it grows while the tank stands, so a policy stuck in one state sees it change"
+        f"tile, over {STALL_STEPS}; it grows while the tank stands, so a policy stuck in one state sees it change"
     )
 
     def __post_init__(self) -> None:
