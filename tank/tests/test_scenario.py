@@ -40,11 +40,11 @@ def test_paper_scoring_scenario_matches_the_paper():
     assert not scenario.rules.path_distance and not scenario.rules.observe_status
 
 
-def test_shipped_scoring_scenario_is_the_paper_s_with_the_navigation_rules():
+def test_shipped_scoring_scenario_is_the_paper_s_with_the_navigation_and_stall_rules():
     paper, scoring = (load_scenario(SCENARIO_DIR / f"{name}.xlsx") for name in ("scoring_paper", "scoring"))
     np.testing.assert_array_equal(scoring.terrain, paper.terrain)
     assert scoring.spawns == paper.spawns and scoring.point_candidates == paper.point_candidates
-    assert scoring.rules == dataclasses.replace(paper.rules, path_distance=True, observe_status=True)
+    assert scoring.rules == dataclasses.replace(paper.rules, path_distance=True, observe_status=True, observe_stall=True)
 
 
 def test_paper_battle_scenario_has_two_teams_with_bases():

@@ -126,11 +126,15 @@ PAPER_SCORING_RULES = {"max_steps": 500, "active_points": 3, "reward_point": 2.0
 # what lets a deterministic policy navigate (docs/tank.md, "Navigation rules"): shaping on the path
 # around stone walls, and the blocked directions and time left in the observation
 NAVIGATION_RULES = {"path_distance": 1, "observe_status": 1}
+# the scoring maps also count each tank's steps standing (docs/tank.md): a deterministic policy pushing
+# into a wall sees its input change and tries another way (Fig. 12, docs/results.md); not yet measured
+# on battle, so battle.xlsx (and the battle team that ships) go without it
+STALL_RULES = {"observe_stall": 1}
 PAPER_BATTLE_RULES = {"max_steps": 500}
 ATTACK_RULES = {"reward_base_distance": 0.1, "spawn_jitter": 2}
 
 SCENARIOS = {
-    "scoring": (SCORING, {**PAPER_SCORING_RULES, **NAVIGATION_RULES}),
+    "scoring": (SCORING, {**PAPER_SCORING_RULES, **NAVIGATION_RULES, **STALL_RULES}),
     # the paper's reading of the scoring task: Manhattan shaping, no status slot (the Fig. 12 runs before them)
     "scoring_paper": (SCORING, PAPER_SCORING_RULES),
     # the paper's battle task, 3 v 3 with a base each, with the navigation rules and shaping toward the
@@ -139,7 +143,7 @@ SCENARIOS = {
     # the paper's reading of the battle task (the battle runs before the navigation rules)
     "battle_paper": (mirrored(BATTLE_TOP), PAPER_BATTLE_RULES),
     "duel": (DUEL, {"max_steps": 300}),
-    "maze_scoring": (MAZE, {"max_steps": 500, "active_points": 3, **NAVIGATION_RULES}),
+    "maze_scoring": (MAZE, {"max_steps": 500, "active_points": 3, **NAVIGATION_RULES, **STALL_RULES}),
     # no bases: a team wins only by destroying every enemy tank
     "skirmish": (SKIRMISH, {"max_steps": 400, "win_destroy_base": 0}),
 }
