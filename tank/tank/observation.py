@@ -324,7 +324,7 @@ class ObservationBuilder:
             status[:, :4] = game.blocked_directions(indices)  # 1 where the wall mask is 0
             status[:, 4] = (game.max_steps - game.step_count) / game.max_steps
             if self._observe_stall:  # written over the relative column computed above
-                status[:, 5] = np.array(game.stalled_steps(indices), dtype=np.float32) / STALL_STEPS
+                status[:, 5] = [steps / STALL_STEPS for steps in game.stalled_steps(indices)]  # faster than numpy at 3 tanks
             else:
                 status[:, 5] = 0.0
         out = np.empty((k, self._size), dtype=np.float32)
