@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from tank.game import Game
-from tank.observation import SLOT_WIDTH, STALL_STEPS, STATUS_NAMES, ObservationBuilder
-from tank.scenario import ScenarioError
+from tank.observation import SLOT_WIDTH, STATUS_NAMES, ObservationBuilder
+from tank.scenario import STALL_STEPS, ScenarioError
 
 # joystick actions [move_x, move_y, shoot]
 UP, RIGHT, DOWN, LEFT, STAY = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1), (0, 0, -1)
