@@ -8,8 +8,6 @@
 
 from __future__ import annotations
 
-from operator import itemgetter
-
 import numpy as np
 
 from .game import COL_STEP, DOWN, LEFT, RIGHT, ROW_STEP, UP, Game, Tank, checked_seed
@@ -106,14 +104,9 @@ def _nearest(tank: Tank, tiles: list[tuple[int, int]]) -> tuple[int, int] | None
 
 
 def _enemy_in_line(game: Game, tank: Tank, enemies: list[tuple[int, int]]) -> int | None:
-    """Direction of one of ``enemies`` in the same row or column with only empty tiles between, or None."""
+    """Direction of the first of ``enemies`` on a :meth:`Game.clear_line` from ``tank``, or None."""
     for r, c in enemies:
-        if r == tank.row:
-            lo, hi = sorted((c, tank.col))
-            if not any(game.terrain_rows[r][lo + 1 : hi]):
-                return RIGHT if c > tank.col else LEFT
-        elif c == tank.col:
-            lo, hi = sorted((r, tank.row))
-            if not any(map(itemgetter(c), game.terrain_rows[lo + 1 : hi])):  # column c, lazily: stops at a wall
-                return DOWN if r > tank.row else UP
+        direction = game.clear_line(tank, r, c)
+        if direction is not None:
+            return direction
     return None

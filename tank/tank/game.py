@@ -25,6 +25,8 @@ two would drift apart.
 
 from __future__ import annotations
 
+from operator import itemgetter
+
 import numpy as np
 
 from .observation import ViewUpkeep
@@ -259,6 +261,35 @@ class Game:
         reset): rule ``observe_stall``'s count."""
         tanks, now = self.tanks, self.step_count
         return [now - tanks[i].moved_at for i in indices]
+
+    def clear_line(self, tank: Tank, row: int, col: int) -> int | None:
+        """The direction from ``tank`` to tile (row, col) when that tile is in the tank's row or column with
+        only empty terrain between (a shot that way reaches it unless a unit or bullet is in the way), else
+        None. What the hard bot fires on, and rule ``observe_lines``' bits."""
+        if row == tank.row:
+            lo, hi = sorted((col, tank.col))
+            if not any(self.terrain_rows[row][lo + 1 : hi]):
+                return RIGHT if col > tank.col else LEFT
+        elif col == tank.col:
+            lo, hi = sorted((row, tank.row))
+            if not any(map(itemgetter(col), self.terrain_rows[lo + 1 : hi])):  # column col, lazily: stops at a wall
+                return DOWN if row > tank.row else UP
+        return None
+
+    def enemy_lines(self, indices: list[int]) -> list[list[float]]:
+        """For each tank of ``indices``, 4 numbers (up, right, down, left): 1.0 where a live enemy tank or
+        the live enemy base is on a :meth:`clear_line` that way (rule ``observe_lines``), else 0.0."""
+        rows = []
+        for i in indices:
+            tank, bits = self.tanks[i], [0.0, 0.0, 0.0, 0.0]
+            for other in self.live_tanks:
+                if other.team != tank.team and (way := self.clear_line(tank, other.row, other.col)) is not None:
+                    bits[way] = 1.0
+            for base in self.bases:
+                if base.alive and base.team != tank.team and (way := self.clear_line(tank, base.row, base.col)) is not None:
+                    bits[way] = 1.0
+            rows.append(bits)
+        return rows
 
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""

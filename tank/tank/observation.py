@@ -30,8 +30,10 @@ FEATURE_NAMES = (
     "face_up", "face_right", "face_down", "face_left", "cooldown",
 )
 SLOT_WIDTH = len(FEATURE_NAMES)
-STATUS_NAMES = (  # the own-status slot (rule observe_status; stalled: rule observe_stall), padded with zeros
+STATUS_NAMES = (  # the own-status slot (rule observe_status; stalled: observe_stall; enemy_line_*: observe_lines),
+    # padded with zeros
     "blocked_up", "blocked_right", "blocked_down", "blocked_left", "time_left", "stalled",
+    "enemy_line_up", "enemy_line_right", "enemy_line_down", "enemy_line_left",
 )
 IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
 WINDOW = 25
@@ -218,6 +220,7 @@ class ObservationBuilder:
         self._first_point_slot = self.layout.slot_offset("points") // SLOT_WIDTH if self.n_points else None
         self._status_offset = self.layout.slot_offset("status") if scenario.rules.observe_status else None
         self._observe_stall = scenario.rules.observe_stall
+        self._observe_lines = scenario.rules.observe_lines
         self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
         self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
         self._point_tables: list[list[list[int]]] = []  # game.point_distance_table of each ordered point
@@ -327,6 +330,8 @@ class ObservationBuilder:
                 status[:, 5] = [steps / STALL_STEPS for steps in game.stalled_steps(indices)]  # faster than numpy at 3 tanks
             else:
                 status[:, 5] = 0.0
+            if self._observe_lines:  # else the zero row's 0s, as gathered
+                status[:, 6:10] = game.enemy_lines(indices)
         out = np.empty((k, self._size), dtype=np.float32)
         out[:, :n_features] = features.reshape(k, n_features)
         images = out[:, n_features:].reshape(k, *self._image_shape)
@@ -340,7 +345,8 @@ class ObservationBuilder:
     def mirror(self, observations: np.ndarray) -> np.ndarray:
         """``observations`` (k, layout.size) as a tank would see the map upside down (rows reversed), in
         place, and returned: row -> 1 - row and rel_row -> -rel_row for present units, face_up and
-        face_down swapped, blocked_up and blocked_down swapped, the image's rows reversed. On a map
+        face_down swapped, blocked_up and blocked_down (and enemy_line_up and enemy_line_down) swapped, the
+        image's rows reversed. On a map
         mirrored top to bottom (battle.xlsx) a blue tank's mirrored observation reads as a red tank's."""
         k, n_slots = len(observations), self._n_slots
         features = observations[:, : self._n_features].reshape(k, n_slots, SLOT_WIDTH)
@@ -348,8 +354,8 @@ class ObservationBuilder:
         units[:, :, 2] = units[:, :, 0] - units[:, :, 2]  # alive (1) - row; absent units are all zeros
         units[:, :, 4] = -units[:, :, 4]
         units[:, :, [6, 8]] = units[:, :, [8, 6]]
-        if self._status_offset is not None:
-            features[:, -1, [0, 2]] = features[:, -1, [2, 0]]
+        if self._status_offset is not None:  # blocked_up / blocked_down and enemy_line_up / enemy_line_down
+            features[:, -1, [0, 2, 6, 8]] = features[:, -1, [2, 0, 8, 6]]
         images = observations[:, self._n_features :].reshape(k, *self._image_shape)
         images[...] = images[:, :, ::-1].copy()
         return observations

@@ -226,14 +226,19 @@ class Rules:
         False, "1: the status slot (observe_status 1) also holds the steps since the tank last moved to another "
         f"tile, over {STALL_STEPS}; it grows while the tank stands, so a policy stuck in one state sees it change"
     )
+    observe_lines: bool = _rule(
+        False, "1: the status slot (observe_status 1) also holds 4 bits (up, right, down, left): an enemy tank or "
+        "base in that direction in the tank's row or column with no wall between (what the hard bot fires on)"
+    )
 
     def __post_init__(self) -> None:
         for key, rule in RULES.items():
             object.__setattr__(self, key, _checked(getattr(self, key), rule.type, key, rule.minimum, rule.maximum,
                                                    "Rules"))
-        if self.observe_stall and not self.observe_status:
-            raise ScenarioError("Rules: observe_stall is 1 but observe_status is 0: the stall count is written in "
-                                "the status slot, which observe_status 1 adds")
+        for rule, what in (("observe_stall", "the stall count is"), ("observe_lines", "the enemy-line bits are")):
+            if getattr(self, rule) and not self.observe_status:
+                raise ScenarioError(f"Rules: {rule} is 1 but observe_status is 0: {what} written in the status "
+                                    "slot, which observe_status 1 adds")
 
 
 RULES: dict[str, Rule] = {f.name: f.metadata["rule"] for f in dataclasses.fields(Rules)}

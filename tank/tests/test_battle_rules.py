@@ -1,5 +1,6 @@
 """What lets a battle team learn to attack and play either side: shaping toward the enemy base
-(rule ``reward_base_distance``) and blue's mirrored view (env option ``mirror_blue``)."""
+(rule ``reward_base_distance``), the enemy-line bits (rule ``observe_lines``) and blue's mirrored
+view (env option ``mirror_blue``)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ import pytest
 
 from tank import battle_v0
 from tank.env import TankEnv, shipped_scenario
-from tank.observation import SLOT_WIDTH, STATUS_NAMES
-from tank.scenario import load_scenario
+from tank.observation import SLOT_WIDTH, STATUS_NAMES, ObservationBuilder
+from tank.scenario import ScenarioError, load_scenario
 
 # joystick actions [move_x, move_y, shoot]
 UP, RIGHT, DOWN, LEFT, STAY = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1), (0, 0, -1)
@@ -105,10 +106,12 @@ def test_mirrored_status_and_facing_swap_up_and_down():
     features[0, 1, :] = [1, 1, 0.25, 0.5, 0.5, -0.25, 1, 0, 0, 0, 0]  # own tank facing up
     status = features[0, -1]
     status[:5] = [1, 0, 0, 1, 0.5]  # blocked up and left, half the episode left
+    status[6:10] = [1, 1, 0, 0]  # enemies in line up and right
     mirrored, _ = layout.split(builder.mirror(observation.copy()))
     np.testing.assert_allclose(mirrored[0, 1], [1, 1, 0.75, 0.5, -0.5, -0.25, 0, 0, 1, 0, 0])
-    assert dict(zip(STATUS_NAMES, mirrored[0, -1][:5])) == {
-        "blocked_up": 0, "blocked_right": 0, "blocked_down": 1, "blocked_left": 1, "time_left": 0.5}
+    assert dict(zip(STATUS_NAMES, mirrored[0, -1][:10])) == {
+        "blocked_up": 0, "blocked_right": 0, "blocked_down": 1, "blocked_left": 1, "time_left": 0.5, "stalled": 0,
+        "enemy_line_up": 0, "enemy_line_right": 1, "enemy_line_down": 1, "enemy_line_left": 0}
     assert mirrored[0, 0].tolist() == [0.0] * SLOT_WIDTH  # an absent unit stays all zeros
 
 
@@ -174,3 +177,40 @@ def test_spawn_jitter_starts_tanks_near_their_spawns_on_free_tiles():
     plain = battle_v0.parallel_env(scenario=scenario.replace_rules(spawn_jitter=0))  # without it: on the spawn cells
     plain.reset(seed=3)
     assert [(tank.row, tank.col) for tank in plain.game.tanks] == spawns
+
+
+# red's tank in the middle: a blue tank straight up with an empty tile between, the blue base to the
+# left, a blue tank straight down behind a brick, a brick to the right with nothing behind it
+ENEMIES_AROUND = """
+..B..
+.....
+b.R.W
+..W..
+..B.r
+"""
+LINE_BITS = slice(STATUS_NAMES.index("enemy_line_up"), STATUS_NAMES.index("enemy_line_left") + 1)
+
+
+def enemy_line_bits(game) -> list[float]:
+    builder = ObservationBuilder(game.scenario)
+    red = next(tank.index for tank in game.tanks if tank.team == 0)
+    status_at = builder.layout.slot_offset("status")
+    return builder.observe(game, [red])[0, status_at : status_at + SLOT_WIDTH][LINE_BITS].tolist()
+
+
+def test_enemy_line_bits_mark_enemy_tanks_and_base_with_no_wall_between(make_game):
+    game = make_game(ENEMIES_AROUND, {"observe_status": 1, "observe_lines": 1})
+    assert enemy_line_bits(game) == [1.0, 0.0, 0.0, 1.0]  # up: the tank; left: the base; down: behind the brick
+    red = next(tank for tank in game.tanks if tank.team == 0)
+    actions = np.array([(0, -1, 1) if tank is red else STAY for tank in game.tanks], dtype=np.float32)
+    game.step(actions)  # red turns down and shoots the brick away
+    assert game.terrain_rows[3][2] == 0 and red.row == 2
+    assert enemy_line_bits(game) == [1.0, 0.0, 1.0, 1.0]
+    # the hard bot fires on the same lines: the first enemy it sees in line is the tank up the column
+    assert game.clear_line(red, 0, 2) == 0 and game.clear_line(red, 2, 4) == 1 and game.clear_line(red, 1, 3) is None
+
+
+def test_enemy_line_bits_need_the_status_slot_and_are_zero_without_their_rule(make_game, make_scenario):
+    with pytest.raises(ScenarioError, match="observe_lines is 1 but observe_status is 0"):
+        make_scenario(ENEMIES_AROUND, rules={"observe_lines": 1})
+    assert enemy_line_bits(make_game(ENEMIES_AROUND, {"observe_status": 1})) == [0.0, 0.0, 0.0, 0.0]

@@ -1,0 +1,83 @@
+"""Write the edited copies of shipped workbooks that docs/results.md's experiments train on.
+
+    python benchmark/edited_maps.py [--out benchmark/scenarios]
+
+Each edit is made as a person makes it in a spreadsheet: open a shipped workbook, overwrite cells,
+save under a new name; the other sheets stay as shipped. The script checks each result with
+``load_scenario`` (the check the env makes) and prints it. Rows and columns below are 0-based.
+
+- ``scoring_edited.xlsx`` (issue 17's "maps a user edits"): ``scoring.xlsx`` with row 10 turned
+  into a stone wall across the map with two one-tile gaps (columns 4 and 15), so every way between
+  the top and bottom halves goes through a gap, and the three red spawns moved from the middle
+  (row 7) to the bottom left (row 17, columns 4, 6 and 8), below the wall and far from most points.
+- ``battle_stall.xlsx``, ``battle_lines.xlsx``: ``battle.xlsx`` with the rule ``observe_stall``
+  (the scoring maps' rule) or ``observe_lines`` set to 1 on its ``rules`` sheet, tried on battle.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Callable
+
+import openpyxl
+
+from tank.env import shipped_scenario
+from tank.scenario import load_scenario
+from tank.scenario_cli import summary
+
+WALL_ROW, WALL_GAPS = 10, (4, 15)
+OLD_SPAWN_ROW, NEW_SPAWNS = 7, ((17, 4), (17, 6), (17, 8))
+
+
+def wall_and_moved_spawns(workbook: openpyxl.Workbook) -> None:
+    """``scoring_edited``'s edit of the ``map`` sheet (openpyxl cells are 1-based)."""
+    sheet = workbook["map"]
+    for col in range(sheet.max_column):
+        cell = sheet.cell(WALL_ROW + 1, col + 1)
+        if cell.value == ".":  # the row's bricks and stones stay
+            cell.value = "." if col in WALL_GAPS else "S"
+    for col in range(sheet.max_column):
+        if sheet.cell(OLD_SPAWN_ROW + 1, col + 1).value == "R":
+            sheet.cell(OLD_SPAWN_ROW + 1, col + 1).value = "."
+    for row, col in NEW_SPAWNS:
+        if sheet.cell(row + 1, col + 1).value != ".":
+            raise SystemExit(f"the new spawn {row},{col} is not an empty tile of scoring.xlsx")
+        sheet.cell(row + 1, col + 1).value = "R"
+
+
+def rule_set(name: str, value: int | float) -> Callable[[openpyxl.Workbook], None]:
+    """An edit that writes ``value`` into the ``rules`` sheet's row of rule ``name``."""
+
+    def edit(workbook: openpyxl.Workbook) -> None:
+        for row in workbook["rules"].iter_rows(min_row=2):
+            if row[0].value == name:
+                row[1].value = value
+                return
+        raise SystemExit(f"no row for rule {name!r} on the rules sheet")
+
+    return edit
+
+
+EDITS = {
+    "scoring_edited.xlsx": ("scoring.xlsx", wall_and_moved_spawns),
+    "battle_stall.xlsx": ("battle.xlsx", rule_set("observe_stall", 1)),
+    "battle_lines.xlsx": ("battle.xlsx", rule_set("observe_lines", 1)),
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "scenarios")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name, (shipped, edit) in EDITS.items():
+        workbook = openpyxl.load_workbook(shipped_scenario(shipped))
+        edit(workbook)
+        workbook.save(args.out / name)
+        scenario = load_scenario(args.out / name)
+        print(f"wrote {args.out / name}: {summary(scenario)}")
+
+
+if __name__ == "__main__":
+    main()
