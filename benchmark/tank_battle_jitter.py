@@ -6,9 +6,10 @@ On the shipped battle map the spawn cells are fixed and the hard bot draws rando
 when no enemy is in sight, so a deterministic team meets it in nearly the same game from every
 start state: a win rate over many episodes measures one game (docs/results.md). The scenario rule
 ``spawn_jitter`` starts each tank on a random free tile at most that many tiles from its spawn
-cell; this script evaluates each checkpoint's deterministic team on the shipped map with each
-``--jitter`` value, ``--episodes`` episodes (one per env copy, seeds from ``--seed``) per bot. To
-choose among a run's checkpoints, use other seeds than the final measure's (e.g. ``--seed 30000``).
+cell; this script evaluates each checkpoint's deterministic team on its training map (the shipped
+one, or its run's ``--scenario``) with each ``--jitter`` value, ``--episodes`` episodes (one per env
+copy, seeds from ``--seed``) per bot. To choose among a run's checkpoints, use other seeds than the
+final measure's (e.g. ``--seed 30000``).
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ def main() -> None:
         checkpoint = load_checkpoint(path)
         action_mask = checkpoint.args.get("action_mask", True)
         for jitter in args.jitter:
-            scenario = load_scenario(shipped_scenario("battle.xlsx")).replace_rules(spawn_jitter=jitter)
+            trained_on = checkpoint.args.get("scenario") or shipped_scenario("battle.xlsx")
+            scenario = load_scenario(trained_on).replace_rules(spawn_jitter=jitter)
             for bot in args.bots:
                 envs = make_env("tank_battle", args.episodes, scenario=scenario, opponent=bot, action_mask=action_mask)
                 rates = outcome_rates(rollout(checkpoint.policy(), envs, seed=args.seed).outcomes)
