@@ -4,6 +4,7 @@
     python -m cleanrl_marl.plots fig7 --summaries benchmark/summaries/fig7 --claims "alpha=0.5>alpha=0.2"
     python -m cleanrl_marl.plots fig12 --summaries benchmark/summaries/fig12 --test bootstrap
     python -m cleanrl_marl.plots fig5 --summaries benchmark/summaries/fig5
+    python -m cleanrl_marl.plots battle_hard --summaries DIR_A DIR_B --lines experiment --claims "a>b"   # tank battle
     python -m cleanrl_marl.plots summarize runs/<run> ... --experiment NAME   # event folders made by hand
 
 A summary (cleanrl_marl.summaries: written by cleanrl_marl.runner right after a run succeeds, or by
@@ -46,6 +47,9 @@ FINAL_VALUES = {
     "eval": FinalValue("eval/episodic_return", 50, "episodes"),
     "bias": FinalValue("qbias/bias", 5, "checkpoints"),  # the Q-bias tool's points
     "true_value": FinalValue("qbias/true_value", 5, "checkpoints"),
+    # tank battle: a run's win rate against the hard bot over its last 10 evaluations (200 episodes at the
+    # defaults): one checkpoint's rate swings by tens of points from one evaluation to the next
+    "win_hard": FinalValue("eval/bot_hard/win_rate", 10, "evaluations"),
 }
 
 
@@ -260,6 +264,9 @@ FIGURES = {
     "battle": FigureSpec("Win rate against the scripted bots (tank battle)",
                          ("eval/bot_easy/win_rate", "eval/bot_hard/win_rate"), "evaluation win rate",
                          ("env",), ("algorithm",), final=None, value_range=(0.0, 1.0)),
+    # the same against the hard bot alone, with the final-value table (and claims such as "a>b" between experiments)
+    "battle_hard": FigureSpec("Win rate against the hard bot (tank battle)", ("eval/bot_hard/win_rate",),
+                              "evaluation win rate", ("env",), ("algorithm",), final="win_hard", value_range=(0.0, 1.0)),
 }
 
 

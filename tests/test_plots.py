@@ -274,3 +274,18 @@ def test_the_battle_figure_draws_the_win_rate_against_each_bot(tmp_path):
     assert np.all(easy.high == 1.0) and np.all(easy.low > 0.3) and np.all(bands["MATD3 bot hard/win rate"].low == 0.0)
     plots.main(["battle", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
     assert (tmp_path / "out" / "battle.png").exists()
+    # against the hard bot alone: each run's final value is its mean over its last 10 evaluations (here all 5)
+    hard = plots.evaluate_figure(load_summaries(summaries), plots.FIGURES["battle_hard"])
+    np.testing.assert_allclose(sorted(hard.finals["tank_battle"]["MATD3"]), [0.2, 0.6], rtol=1e-6)
+    assert "over the last 10 evaluations" in plots.markdown_report(hard, plots.FIGURES["battle_hard"])
+
+
+def test_the_hard_bot_s_final_win_rate_is_the_mean_of_the_last_ten_evaluations(tmp_path):
+    events = tmp_path / "events"
+    rates = np.r_[np.zeros(5), np.linspace(0.1, 1.0, 10)]  # 15 evaluations; the last 10 average 0.55
+    write_events(events, "tank_battle", "matd3", 1, rates, steps=np.arange(1, 16) * 5000, key="eval/bot_hard/win_rate")
+    summaries = tmp_path / "summaries"
+    summaries.mkdir()
+    (summaries / "run.csv").write_text(summarize_events(events, bin_steps=5000))
+    hard = plots.evaluate_figure(load_summaries(summaries), plots.FIGURES["battle_hard"])
+    np.testing.assert_allclose(hard.finals["tank_battle"]["MATD3"], [0.55], rtol=1e-6)
