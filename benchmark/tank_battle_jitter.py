@@ -9,13 +9,16 @@ start state: a win rate over many episodes measures one game (docs/results.md). 
 cell; this script evaluates each checkpoint's deterministic team on its training map (the shipped
 one, or its run's ``--scenario``) with each ``--jitter`` value, ``--episodes`` episodes (one per env
 copy, seeds from ``--seed``) per bot. To choose among a run's checkpoints, use other seeds than the
-final measure's (e.g. ``--seed 30000``).
+final measure's (e.g. ``--seed 30000``). Each line also says how the games ended, per winner: the
+outcome's reason (``base_destroyed``, ``tanks_destroyed``, ``time_up``) and the mean episode length.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 
+import numpy as np
 import torch
 
 from cleanrl_marl.envs import make_env
@@ -42,10 +45,22 @@ def main() -> None:
             scenario = load_scenario(trained_on).replace_rules(spawn_jitter=jitter)
             for bot in args.bots:
                 envs = make_env("tank_battle", args.episodes, scenario=scenario, opponent=bot, action_mask=action_mask)
-                rates = outcome_rates(rollout(checkpoint.policy(), envs, seed=args.seed).outcomes)
+                episodes = rollout(checkpoint.policy(), envs, seed=args.seed)
                 envs.close()
-                print(f"{path}: spawn_jitter {jitter}, {bot}: " + ", ".join(f"{k} {v:.2f}" for k, v in rates.items()),
-                      flush=True)
+                rates = outcome_rates(episodes.outcomes)
+                print(f"{path}: spawn_jitter {jitter}, {bot}: " + ", ".join(f"{k} {v:.2f}" for k, v in rates.items())
+                      + "; " + how_they_ended(episodes), flush=True)
+
+
+def how_they_ended(episodes) -> str:
+    """Per winner, how its games ended and their mean length: ``red by base_destroyed 75 (41.1 steps), ...``."""
+    ends = Counter((outcome["winner"], outcome["reason"]) for outcome in episodes.outcomes)
+    parts = []
+    for (winner, reason), count in sorted(ends.items(), key=lambda item: -item[1]):
+        lengths = [length for outcome, length in zip(episodes.outcomes, episodes.length)
+                   if (outcome["winner"], outcome["reason"]) == (winner, reason)]
+        parts.append(f"{winner} by {reason} {count} ({np.mean(lengths):.1f} steps)")
+    return ", ".join(parts)
 
 
 if __name__ == "__main__":
