@@ -10,8 +10,8 @@ save under a new name; the other sheets stay as shipped. The script checks each 
   into a stone wall across the map with two one-tile gaps (columns 4 and 15), so every way between
   the top and bottom halves goes through a gap, and the three red spawns moved from the middle
   (row 7) to the bottom left (row 17, columns 4, 6 and 8), below the wall and far from most points.
-- ``battle_stall.xlsx``, ``battle_lines.xlsx``: ``battle.xlsx`` with the rule ``observe_stall``
-  (the scoring maps' rule) or ``observe_lines`` set to 1 on its ``rules`` sheet, tried on battle.
+- ``battle_lines.xlsx``: ``battle.xlsx`` with the rule ``observe_lines`` set to 1 on its ``rules``
+  sheet, as tried on battle.
 """
 
 from __future__ import annotations
@@ -61,7 +61,6 @@ def rule_set(name: str, value: int | float) -> Callable[[openpyxl.Workbook], Non
 
 EDITS = {
     "scoring_edited.xlsx": ("scoring.xlsx", wall_and_moved_spawns),
-    "battle_stall.xlsx": ("battle.xlsx", rule_set("observe_stall", 1)),
     "battle_lines.xlsx": ("battle.xlsx", rule_set("observe_lines", 1)),
 }
 
