@@ -10,15 +10,15 @@ save under a new name; the other sheets stay as shipped. The script checks each 
   into a stone wall across the map with two one-tile gaps (columns 4 and 15), so every way between
   the top and bottom halves goes through a gap, and the three red spawns moved from the middle
   (row 7) to the bottom left (row 17, columns 4, 6 and 8), below the wall and far from most points.
-- ``battle_lines.xlsx``: ``battle.xlsx`` with the rule ``observe_lines`` set to 1 on its ``rules``
-  sheet, as tried on battle.
+
+(``battle_lines.xlsx``, ``battle.xlsx`` with ``observe_lines`` 1, was written here for the battle runs
+of 2026-12-22; it is deleted since, as the shipped ``battle.xlsx`` has had that rule since then.)
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Callable
 
 import openpyxl
 
@@ -46,22 +46,8 @@ def wall_and_moved_spawns(workbook: openpyxl.Workbook) -> None:
         sheet.cell(row + 1, col + 1).value = "R"
 
 
-def rule_set(name: str, value: int | float) -> Callable[[openpyxl.Workbook], None]:
-    """An edit that writes ``value`` into the ``rules`` sheet's row of rule ``name``."""
-
-    def edit(workbook: openpyxl.Workbook) -> None:
-        for row in workbook["rules"].iter_rows(min_row=2):
-            if row[0].value == name:
-                row[1].value = value
-                return
-        raise SystemExit(f"no row for rule {name!r} on the rules sheet")
-
-    return edit
-
-
 EDITS = {
     "scoring_edited.xlsx": ("scoring.xlsx", wall_and_moved_spawns),
-    "battle_lines.xlsx": ("battle.xlsx", rule_set("observe_lines", 1)),
 }
 
 

@@ -53,6 +53,14 @@ def test_paper_battle_scenario_has_two_teams_with_bases():
     assert all(base is not None for base in scenario.bases)
 
 
+def test_shipped_battle_scenario_is_the_paper_s_with_the_navigation_attack_and_line_rules():
+    paper, battle = (load_scenario(SCENARIO_DIR / f"{name}.xlsx") for name in ("battle_paper", "battle"))
+    np.testing.assert_array_equal(battle.terrain, paper.terrain)
+    assert battle.spawns == paper.spawns and battle.bases == paper.bases
+    assert battle.rules == dataclasses.replace(paper.rules, path_distance=True, observe_status=True, observe_lines=True,
+                                               reward_base_distance=0.1, spawn_jitter=2)
+
+
 def test_shipped_workbooks_match_their_generator(tmp_path, monkeypatch):
     """The committed .xlsx files are what build_scenarios.py writes (so they can be rebuilt)."""
     import importlib.util

@@ -132,14 +132,17 @@ NAVIGATION_RULES = {"path_distance": 1, "observe_status": 1}
 STALL_RULES = {"observe_stall": 1}
 PAPER_BATTLE_RULES = {"max_steps": 500}
 ATTACK_RULES = {"reward_base_distance": 0.1, "spawn_jitter": 2}
+# battle also marks the enemies in line with each tank (docs/tank.md): the hard bot fires along those
+# lines, and with the bits the battle recipe beats it more often (docs/results.md, "Enemy-line bits")
+LINE_RULES = {"observe_lines": 1}
 
 SCENARIOS = {
     "scoring": (SCORING, {**PAPER_SCORING_RULES, **NAVIGATION_RULES, **STALL_RULES}),
     # the paper's reading of the scoring task: Manhattan shaping, no status slot (the Fig. 12 runs before them)
     "scoring_paper": (SCORING, PAPER_SCORING_RULES),
-    # the paper's battle task, 3 v 3 with a base each, with the navigation rules and shaping toward the
-    # enemy base (what lets a team learn to attack: docs/tank.md, "Navigation rules")
-    "battle": (mirrored(BATTLE_TOP), {**PAPER_BATTLE_RULES, **NAVIGATION_RULES, **ATTACK_RULES}),
+    # the paper's battle task, 3 v 3 with a base each, with the navigation rules, shaping toward the
+    # enemy base and the enemy-line bits (what lets a team learn to attack: docs/tank.md, "Navigation rules")
+    "battle": (mirrored(BATTLE_TOP), {**PAPER_BATTLE_RULES, **NAVIGATION_RULES, **ATTACK_RULES, **LINE_RULES}),
     # the paper's reading of the battle task (the battle runs before the navigation rules)
     "battle_paper": (mirrored(BATTLE_TOP), PAPER_BATTLE_RULES),
     "duel": (DUEL, {"max_steps": 300}),
