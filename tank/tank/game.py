@@ -276,20 +276,22 @@ class Game:
                 return DOWN if row > tank.row else UP
         return None
 
-    def enemy_lines(self, indices: list[int]) -> list[list[float]]:
-        """For each tank of ``indices``, 4 numbers (up, right, down, left): 1.0 where a live enemy tank or
-        the live enemy base is on a :meth:`clear_line` that way (rule ``observe_lines``), else 0.0."""
-        rows = []
+    def enemy_lines(self, indices: list[int]) -> list[list[int]]:
+        """For each tank of ``indices``, the directions (``UP``, ``RIGHT``, ``DOWN``, ``LEFT``) in which a live
+        enemy tank or the live enemy base is on a :meth:`clear_line` (rule ``observe_lines``); mostly empty."""
+        targets: tuple[list, list] = ([], [])  # per team: the tiles of its live enemies
+        for other in self.live_tanks:
+            targets[1 - other.team].append((other.row, other.col))
+        for base in self.bases:
+            if base.alive:
+                targets[1 - base.team].append((base.row, base.col))
+        lines = []
         for i in indices:
-            tank, bits = self.tanks[i], [0.0, 0.0, 0.0, 0.0]
-            for other in self.live_tanks:
-                if other.team != tank.team and (way := self.clear_line(tank, other.row, other.col)) is not None:
-                    bits[way] = 1.0
-            for base in self.bases:
-                if base.alive and base.team != tank.team and (way := self.clear_line(tank, base.row, base.col)) is not None:
-                    bits[way] = 1.0
-            rows.append(bits)
-        return rows
+            tank = self.tanks[i]
+            row, col = tank.row, tank.col
+            lines.append([way for r, c in targets[tank.team]
+                          if (r == row or c == col) and (way := self.clear_line(tank, r, c)) is not None])
+        return lines
 
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""

@@ -330,8 +330,10 @@ class ObservationBuilder:
                 status[:, 5] = [steps / STALL_STEPS for steps in game.stalled_steps(indices)]  # faster than numpy at 3 tanks
             else:
                 status[:, 5] = 0.0
-            if self._observe_lines:  # else the zero row's 0s, as gathered
-                status[:, 6:10] = game.enemy_lines(indices)
+            if self._observe_lines:  # the bits start as the zero row's 0s; few are 1 (one write each)
+                for j, ways in enumerate(game.enemy_lines(indices)):
+                    for way in ways:
+                        status[j, 6 + way] = 1.0
         out = np.empty((k, self._size), dtype=np.float32)
         out[:, :n_features] = features.reshape(k, n_features)
         images = out[:, n_features:].reshape(k, *self._image_shape)
