@@ -105,8 +105,10 @@ def _nearest(tank: Tank, tiles: list[tuple[int, int]]) -> tuple[int, int] | None
 
 def _enemy_in_line(game: Game, tank: Tank, enemies: list[tuple[int, int]]) -> int | None:
     """Direction of the first of ``enemies`` on a :meth:`Game.clear_line` from ``tank``, or None."""
+    row, col = tank.row, tank.col
     for r, c in enemies:
-        direction = game.clear_line(tank, r, c)
-        if direction is not None:
-            return direction
+        if r == row or c == col:  # clear_line's own first test, without the call for the many that fail it
+            direction = game.clear_line(tank, r, c)
+            if direction is not None:
+                return direction
     return None

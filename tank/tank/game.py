@@ -289,8 +289,13 @@ class Game:
         for i in indices:
             tank = self.tanks[i]
             row, col = tank.row, tank.col
-            lines.append([way for r, c in targets[tank.team]
-                          if (r == row or c == col) and (way := self.clear_line(tank, r, c)) is not None])
+            ways = []
+            for r, c in targets[tank.team]:
+                if r == row or c == col:  # few are: most targets cost this one test
+                    way = self.clear_line(tank, r, c)
+                    if way is not None:
+                        ways.append(way)
+            lines.append(ways)
         return lines
 
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
