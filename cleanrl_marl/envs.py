@@ -61,6 +61,8 @@ class EnvSpec:
     """whether ``opponent=`` picks who drives the other team (``--opponent``, cleanrl_marl.opponents)"""
     train_defaults: Mapping[str, Any] = field(default_factory=dict)
     """the algorithm scripts' ``Args`` defaults that differ for this env (``--help`` shows them)"""
+    algorithm_defaults: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """one algorithm's own ``Args`` defaults that differ for this env, by script name (over ``train_defaults``)"""
 
 
 # Tank (paper Sec. 6.2): lr 5e-4, gamma 0.95, batch 512, 2x128 heads, 120,000 steps, 20 evaluation
@@ -89,6 +91,9 @@ REGISTRY: dict[str, EnvSpec] = {
     "tank_scoring": EnvSpec(
         "tank.scoring_v0", action_mask=True, scenario_files=True,
         train_defaults=TANK_TRAIN_DEFAULTS,
+        # M2ATD3's weight of the clipped double Q: the paper chose 0.5 on MPE (Fig. 7) and gives none for
+        # the tank task; 0.8 (of Fig. 7's grid) was chosen by measurement here (docs/m2atd3.md#tank)
+        algorithm_defaults={"m2atd3": {"alpha": 0.8}},
     ),
     "tank_battle": EnvSpec(
         # blue's tanks numbered from its own side, as a frozen team driving blue (--opponent pool:DIR) sees them
@@ -111,10 +116,11 @@ def env_spec(env_id: str) -> EnvSpec:
     )
 
 
-def train_defaults(argv: list[str]) -> dict[str, Any]:
-    """The ``Args`` defaults of the env that ``--env`` names in ``argv`` (``EnvSpec.train_defaults``).
+def train_defaults(argv: list[str], algorithm: str = "") -> dict[str, Any]:
+    """The ``Args`` defaults of the env that ``--env`` names in ``argv`` for the script ``algorithm``
+    (``EnvSpec.train_defaults``, and over them ``EnvSpec.algorithm_defaults[algorithm]``).
 
-    The scripts call ``tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:])))``, so
+    The scripts call ``tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:], "matd3")))``, so
     ``--env tank_scoring`` starts from the paper's tank settings, ``--help`` shows the effective
     values, and flags given on the command line still win. An unknown id gives no defaults here
     (``make_env`` reports it).
@@ -125,7 +131,10 @@ def train_defaults(argv: list[str]) -> dict[str, Any]:
             env_id = argv[i + 1]
         elif token.startswith("--env="):
             env_id = token.split("=", 1)[1]
-    return dict(REGISTRY[env_id].train_defaults) if env_id in REGISTRY else {}
+    if env_id not in REGISTRY:
+        return {}
+    spec = REGISTRY[env_id]
+    return {**spec.train_defaults, **spec.algorithm_defaults.get(algorithm, {})}
 
 
 @dataclass

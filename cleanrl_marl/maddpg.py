@@ -287,7 +287,7 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
 
 if __name__ == "__main__":
     # --env picks the starting defaults (the env's `train_defaults` in envs.REGISTRY); other flags still win
-    args = tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:])))
+    args = tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:], "maddpg")))
     check_args(args)  # every script's sizes, intervals and noises (training.check_args); MADDPG adds none
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
     checkpoint_dir = f"runs/{run_name}/checkpoints"  # --checkpoint-interval writes here (--opponent pool:self plays them)

@@ -1,5 +1,11 @@
 """cleanrl_marl.envs: ids, errors, reward modes, auto-reset, seeding, agent death."""
 
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from gymnasium import spaces
@@ -202,12 +208,37 @@ def test_reward_modes_are_validated():
 def test_train_defaults_follow_the_env_named_on_the_command_line():
     from cleanrl_marl import m2atd3
 
-    mpe = m2atd3.Args(**envs_module.train_defaults(["--env", "simple_spread", "--seed", "3"]))
-    tank = m2atd3.Args(**envs_module.train_defaults(["--seed", "3", "--env=tank_scoring"]))
+    mpe = m2atd3.Args(**envs_module.train_defaults(["--env", "simple_spread", "--seed", "3"], "m2atd3"))
+    tank = m2atd3.Args(**envs_module.train_defaults(["--seed", "3", "--env=tank_scoring"], "m2atd3"))
+    battle = m2atd3.Args(**envs_module.train_defaults(["--env", "tank_battle"], "m2atd3"))
     assert (mpe.batch_size, mpe.hidden_dim, mpe.actor_learning_rate) == (1024, 64, 0.01)
     assert (tank.batch_size, tank.hidden_dim, tank.actor_learning_rate) == (512, 128, 5e-4)
-    assert tank.total_timesteps == 120_000 and tank.alpha == 0.5
+    # M2ATD3's own tank_scoring default (measured there); the paper's 0.5 on MPE and on tank_battle
+    assert tank.total_timesteps == 120_000 and tank.alpha == 0.8
+    assert mpe.alpha == 0.5 and battle.alpha == 0.5 and battle.batch_size == 512
     assert envs_module.train_defaults([]) == {} and envs_module.train_defaults(["--env", "nope"]) == {}
+
+
+def test_an_algorithms_own_defaults_reach_only_that_script():
+    from cleanrl_marl import mathd3, matd3
+
+    # alpha is M2ATD3's; MATHD3 has an alpha of its own meaning, which keeps its default
+    assert "alpha" not in envs_module.train_defaults(["--env", "tank_scoring"], "matd3")
+    assert mathd3.Args(**envs_module.train_defaults(["--env", "tank_scoring"], "mathd3")).alpha == 0.5
+    shared = envs_module.train_defaults(["--env", "tank_scoring"], "matd3")
+    assert matd3.Args(**shared).train_frequency == 30
+    assert {k: v for k, v in envs_module.train_defaults(["--env", "tank_scoring"], "m2atd3").items()
+            if k != "alpha"} == shared
+
+
+def test_m2atd3_help_shows_its_tank_scoring_alpha():
+    script = Path(envs_module.__file__).parent / "m2atd3.py"
+    shown = {}
+    for env in ("tank_scoring", "simple_spread"):
+        help_text = subprocess.run([sys.executable, str(script), "--env", env, "--help"], capture_output=True,
+                                   text=True, check=True, env={**os.environ, "COLUMNS": "200"}).stdout
+        shown[env] = re.search(r"--alpha FLOAT.*?\(default: ([0-9.]+)\)", help_text, re.S).group(1)
+    assert shown == {"tank_scoring": "0.8", "simple_spread": "0.5"}
 
 
 def test_scenario_is_only_for_tank_and_reaches_the_env(tmp_path):
