@@ -286,7 +286,7 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
 
 
 if __name__ == "__main__":
-    # --env picks the starting defaults (the env's `train_defaults` in envs.REGISTRY); other flags still win
+    # --env picks the starting defaults (envs.REGISTRY: the env's train_defaults, and this script's own); other flags still win
     args = tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:], "maddpg")))
     check_args(args)  # every script's sizes, intervals and noises (training.check_args); MADDPG adds none
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"

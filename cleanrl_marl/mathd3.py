@@ -320,7 +320,7 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
 
 
 if __name__ == "__main__":
-    # --env picks the starting defaults (the env's `train_defaults` in envs.REGISTRY); other flags still win
+    # --env picks the starting defaults (envs.REGISTRY: the env's train_defaults, and this script's own); other flags still win
     args = tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:], "mathd3")))
     # every script's sizes, intervals and noises (training.check_args), and this algorithm's own
     check_args(args, positive=("policy_frequency",), non_negative=("policy_noise", "noise_clip"), unit=("alpha",))
