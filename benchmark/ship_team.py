@@ -37,8 +37,7 @@ def main() -> None:
     parser.add_argument("checkpoint", type=Path)
     parser.add_argument("out", type=Path)
     args = parser.parse_args()
-    load_checkpoint(args.checkpoint)  # refuses what is not a cleanrl-marl checkpoint
-    info = torch.load(args.checkpoint, map_location="cpu", weights_only=True)
+    info = load_checkpoint(args.checkpoint).info  # refuses what is not a cleanrl-marl checkpoint
     scenario = info["args"].get("scenario")
     if scenario is not None:
         env_id = info["args"]["env"]

@@ -16,7 +16,7 @@ outcome's reason (``base_destroyed``, ``tanks_destroyed``, ``time_up``) and the 
 from __future__ import annotations
 
 import argparse
-from collections import Counter
+from collections import defaultdict
 
 import numpy as np
 import torch
@@ -54,13 +54,11 @@ def main() -> None:
 
 def how_they_ended(episodes) -> str:
     """Per winner, how its games ended and their mean length: ``red by base_destroyed 75 (41.1 steps), ...``."""
-    ends = Counter((outcome["winner"], outcome["reason"]) for outcome in episodes.outcomes)
-    parts = []
-    for (winner, reason), count in sorted(ends.items(), key=lambda item: -item[1]):
-        lengths = [length for outcome, length in zip(episodes.outcomes, episodes.length)
-                   if (outcome["winner"], outcome["reason"]) == (winner, reason)]
-        parts.append(f"{winner} by {reason} {count} ({np.mean(lengths):.1f} steps)")
-    return ", ".join(parts)
+    lengths = defaultdict(list)  # (winner, reason) -> episode lengths, in order of first appearance
+    for outcome, length in zip(episodes.outcomes, episodes.length):
+        lengths[outcome["winner"], outcome["reason"]].append(length)
+    most_first = sorted(lengths.items(), key=lambda item: -len(item[1]))
+    return ", ".join(f"{winner} by {reason} {len(ends)} ({np.mean(ends):.1f} steps)" for (winner, reason), ends in most_first)
 
 
 if __name__ == "__main__":
