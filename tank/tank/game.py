@@ -165,7 +165,6 @@ class Game:
         self.tank_at = [row[:] for row in tank_at]
         self.views = self._view_upkeep.reset()
         self._mask_table = mask_table.copy()
-        self._blocked_table = (1 - mask_table).astype(np.float32)  # the same, inverted, as observations show it
 
         self.tanks: list[Tank] = []
         for team in (0, 1):
@@ -249,12 +248,6 @@ class Game:
         from the per-tile mask table)."""
         width, tanks = self.width, self.tanks
         return self._mask_table.take([tanks[i].row * width + tanks[i].col for i in indices], axis=0)
-
-    def blocked_directions(self, indices: list[int]) -> np.ndarray:
-        """float32 (len(indices), 4): 1 - :meth:`move_masks`, 1 where a wall, base or the edge blocks
-        (the observation's status bits), a fresh array."""
-        width, tanks = self.width, self.tanks
-        return self._blocked_table.take([tanks[i].row * width + tanks[i].col for i in indices], axis=0)
 
     def stalled_steps(self, indices: list[int]) -> list[int]:
         """For each tank of ``indices``, the steps since it last changed tile (0 right after a move or the
@@ -344,7 +337,6 @@ class Game:
     def _update_mask(self, r: int, c: int) -> None:
         free = self._free_at(r, c)
         self._mask_table[r * self.width + c] = free
-        self._blocked_table[r * self.width + c] = [1 - f for f in free]
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray | list) -> list[float]:

@@ -35,6 +35,7 @@ STATUS_NAMES = (  # the own-status slot (rule observe_status; stalled: observe_s
     "blocked_up", "blocked_right", "blocked_down", "blocked_left", "time_left", "stalled",
     "enemy_line_up", "enemy_line_right", "enemy_line_down", "enemy_line_left",
 )
+STATUS_WIDTH = len(STATUS_NAMES)
 IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
 WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH
@@ -221,6 +222,7 @@ class ObservationBuilder:
         self._status_offset = self.layout.slot_offset("status") if scenario.rules.observe_status else None
         self._observe_stall = scenario.rules.observe_stall
         self._observe_lines = scenario.rules.observe_lines
+        self._n_unit_slots = self._n_slots - (self._status_offset is not None)
         self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
         self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
         self._point_tables: list[list[list[int]]] = []  # game.point_distance_table of each ordered point
@@ -302,7 +304,9 @@ class ObservationBuilder:
                 rows[:, point_slots] = self._point_row + np.array(orders, dtype=np.intp)
             if len(self._rows_cache) >= _ROWS_CACHE_SIZE:  # many points: many orders
                 self._rows_cache.clear()
-            cached = self._rows_cache[key] = (rows, bool((rows == self._zero_row).any()))
+            # an empty unit slot (the status slot is written whole below, its relative columns too)
+            unit_rows = rows[:, : self._n_unit_slots]
+            cached = self._rows_cache[key] = (rows, bool((unit_rows == self._zero_row).any()))
         rows, has_empty_slot = cached
         k, n_features = len(indices), self._n_features
         # the slots are worked on in a small array of their own and then copied into ``out``:
@@ -322,18 +326,8 @@ class ObservationBuilder:
         relative[...] = features[:, :, 2:4] - own
         if has_empty_slot or not everyone_alive:  # zero the relative position of absent units (alive = 0)
             relative[...] = relative * features[:, :, :1]
-        if self._status_offset is not None:  # the last slot: written over the zero row it was gathered from
-            status = features[:, -1]
-            status[:, :4] = game.blocked_directions(indices)  # 1 where the wall mask is 0
-            status[:, 4] = (game.max_steps - game.step_count) / game.max_steps
-            if self._observe_stall:  # written over the relative column computed above
-                status[:, 5] = [steps / STALL_STEPS for steps in game.stalled_steps(indices)]  # faster than numpy at 3 tanks
-            else:
-                status[:, 5] = 0.0
-            if self._observe_lines:  # the bits start as the zero row's 0s; few are 1 (one write each)
-                for j, ways in enumerate(game.enemy_lines(indices)):
-                    for way in ways:
-                        status[j, 6 + way] = 1.0
+        if self._status_offset is not None:  # the last slot, over the zero row it was gathered from: one write
+            features[:, -1, :STATUS_WIDTH] = self._status_rows(game, indices)
         out = np.empty((k, self._size), dtype=np.float32)
         out[:, :n_features] = features.reshape(k, n_features)
         images = out[:, n_features:].reshape(k, *self._image_shape)
@@ -343,6 +337,23 @@ class ObservationBuilder:
             # views are padded by WINDOW // 2, so the window centred on the tank starts at (row, col)
             images[j] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
         return out
+
+    def _status_rows(self, game: Game, indices: list[int]) -> list[list[float]]:
+        """The status slot (:data:`STATUS_NAMES`) of each observer of ``indices``, as python lists: built in
+        python and written in one numpy assignment, cheaper at a few tanks than a numpy operation per column."""
+        tanks, time_left = game.tanks, (game.max_steps - game.step_count) / game.max_steps
+        stalls = game.stalled_steps(indices) if self._observe_stall else None
+        lines = game.enemy_lines(indices) if self._observe_lines else None
+        rows = []
+        for j, index in enumerate(indices):
+            up, right, down, left = game.free_directions(tanks[index])  # blocked: 1 where not free
+            row = [1 - up, 1 - right, 1 - down, 1 - left, time_left, stalls[j] / STALL_STEPS if stalls is not None else 0.0,
+                   0.0, 0.0, 0.0, 0.0]
+            if lines is not None:
+                for way in lines[j]:  # mostly none
+                    row[6 + way] = 1.0
+            rows.append(row)
+        return rows
 
     def mirror(self, observations: np.ndarray) -> np.ndarray:
         """``observations`` (k, layout.size) as a tank would see the map upside down (rows reversed), in

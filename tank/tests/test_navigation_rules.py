@@ -106,10 +106,13 @@ def test_status_slot_holds_the_blocked_bits_of_the_mask_and_the_time_left(make_s
         if steps_done:
             step(game, move)
         status = builder.observe(game, [0])[0, offset : offset + SLOT_WIDTH]
-        np.testing.assert_array_equal(status[:4], expected)
         np.testing.assert_array_equal(status[:4], 1 - game.move_mask(0))  # the mask's bits, inverted
-        assert status[STATUS_NAMES.index("time_left")] == np.float32((10 - steps_done) / 10)
-        assert not status[len(STATUS_NAMES):].any()
+        # the whole slot: without observe_stall / observe_lines their columns stay 0, and the relative
+        # columns the other slots carry do not leak into it
+        stalled_and_lines = [0.0] * (len(STATUS_NAMES) - 5)
+        padding = [0.0] * (SLOT_WIDTH - len(STATUS_NAMES))
+        np.testing.assert_array_equal(
+            status, np.array([*expected, (10 - steps_done) / 10, *stalled_and_lines, *padding], dtype=np.float32))
 
 
 def test_without_the_rules_the_observation_is_the_paper_s(make_scenario):
