@@ -267,7 +267,7 @@ def profile_run() -> None:
     parts = {
         "env (VecEnv.step)": cumulative.get(("envs.py", "step"), 0.0),
         "updates (update)": cumulative.get(("matd3.py", "update"), 0.0),
-        "buffer (add + sample)": cumulative.get(("matd3.py", "add"), 0.0) + cumulative.get(("matd3.py", "sample"), 0.0),
+        "buffer (add + sample)": cumulative.get(("buffers.py", "add"), 0.0) + cumulative.get(("buffers.py", "sample"), 0.0),
         "evaluations (rollout)": cumulative.get(("evaluation.py", "rollout"), 0.0),
     }
     total = sum(total for (_, function), total in cumulative.items() if function == "<module>" and _ == "matd3.py")
