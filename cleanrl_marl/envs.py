@@ -257,7 +257,8 @@ class VecEnv:
         self._episode_lengths[:] = 0
 
     def render(self, index: int = 0) -> Any:
-        """Copy ``index``'s frame (an RGB array for envs made with ``render_mode="rgb_array"``)."""
+        """Copy ``index``'s frame (an RGB array for envs made with ``render_mode="rgb_array"``); after a
+        step that ended its episode, that episode's last frame, not the start of the next one."""
         return self._backend.render(index)
 
     def close(self) -> None:
@@ -346,10 +347,13 @@ class PettingZooBackend:
     it reports no agent's termination until the whole env is done, see docs/envs.md.) An env that
     changes an action before carrying it out (the tank action mask) reports the action it carried
     out in ``infos[agent]["executed_action"]``; those are returned as the executed actions.
+    Copies made with ``render_mode="rgb_array"`` keep the last frame of an episode that a step
+    ended, drawn before the copy's reset, for :meth:`render`.
     """
 
     def __init__(self, env_id: str, env_fns: list[Callable[[], Any]]) -> None:
         self._envs = [env_fn() for env_fn in env_fns]
+        self._final_frames: dict[int, Any] = {}  # copy -> the last frame of the episode the last step ended
         first = self._envs[0]
         self.agents = list(first.possible_agents)
         spaces = [first.action_space(agent) for agent in self.agents]
@@ -365,6 +369,7 @@ class PettingZooBackend:
         self.observation_layouts = [getattr(first, "observation_layout", None)] * len(self.agents)
 
     def reset(self, seed: int | None) -> list[np.ndarray]:
+        self._final_frames = {}
         per_env = [self._reset_copy(k, None if seed is None else seed + k) for k in range(len(self._envs))]
         return self._stack(per_env)
 
@@ -385,6 +390,7 @@ class PettingZooBackend:
         truncations = np.zeros((n, m), dtype=bool)
         executed = None  # the actions, copied when an env reports an action it carried out (the tank mask)
         real_next_dicts, first_obs_of_reset, outcomes = [], {}, {}
+        self._final_frames = {}
         for k, env in enumerate(self._envs):
             live = env.agents
             step_actions = {agent: actions[j][k] for j, agent in enumerate(self.agents) if agent in live}
@@ -400,6 +406,8 @@ class PettingZooBackend:
             real_next_dicts.append(self._complete(obs))
             if not env.agents or np.all(terminations[k] | truncations[k]):
                 outcomes[k] = next((info["outcome"] for info in infos.values() if "outcome" in info), None)
+                if getattr(env, "render_mode", None) == "rgb_array":  # a video's last frame, not the next start
+                    self._final_frames[k] = env.render()
                 first_obs_of_reset[k] = self._reset_copy(k, None)
         real_next = self._stack(real_next_dicts)
         if not first_obs_of_reset:  # nothing ended: the next observations are the real ones
@@ -418,6 +426,8 @@ class PettingZooBackend:
         }
 
     def render(self, index: int) -> Any:
+        if index in self._final_frames:
+            return self._final_frames[index]
         return self._envs[index].render()
 
     def close(self) -> None:

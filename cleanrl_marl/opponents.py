@@ -190,6 +190,7 @@ class FrozenOpponentEnv:
         self._opponents = [a for a in env.possible_agents if a.startswith(OPPONENT_TEAM + "_")]
         self.observation_layout = env.observation_layout
         self.metadata = env.metadata
+        self.render_mode = env.render_mode
         self.agents: list[str] = []
         self._rng = np.random.default_rng()
         self._actors: list[Any] = []

@@ -83,6 +83,25 @@ def test_episodes_auto_reset_after_25_steps_with_real_final_observation(backend)
     assert infos["executed_actions"] is actions  # no action mask on MPE: executed as given
 
 
+@pytest.mark.parametrize("env_id", ["tank_scoring", "tank_battle"])
+def test_a_rendered_copy_shows_its_episode_s_last_frame_after_the_step_that_ended_it(env_id):
+    # a video (--capture-video, tank_gif.py) ends on the episode's last frame, not on the next start
+    import importlib
+
+    spec = REGISTRY[env_id]
+    envs = make_env(env_id, 1, max_cycles=4, render_mode="rgb_array")
+    direct = importlib.import_module(spec.module).parallel_env(
+        **spec.kwargs, max_cycles=4, render_mode="rgb_array", apply_action_mask=True)
+    envs.reset(seed=5)
+    direct.reset(seed=5)
+    right = np.array([1.0, 0.0, 1.0], dtype=np.float32)  # move right and shoot: the frames change
+    for step in range(1, 5):
+        _, _, _, _, infos = envs.step([right[None] for _ in envs.agents])
+        direct.step({agent: right for agent in direct.agents})
+        assert ("episodes" in infos) == (step == 4)
+        np.testing.assert_array_equal(envs.render(), direct.render())
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_team_reward_sum_mode_gives_every_agent_the_sum(backend):
     summed = make_env("simple_spread", num_envs=2, mpe_backend=backend)
