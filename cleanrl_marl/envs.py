@@ -369,7 +369,7 @@ class PettingZooBackend:
         self.observation_layouts = [getattr(first, "observation_layout", None)] * len(self.agents)
 
     def reset(self, seed: int | None) -> list[np.ndarray]:
-        self._final_frames = {}
+        self._final_frames.clear()
         per_env = [self._reset_copy(k, None if seed is None else seed + k) for k in range(len(self._envs))]
         return self._stack(per_env)
 
@@ -390,7 +390,8 @@ class PettingZooBackend:
         truncations = np.zeros((n, m), dtype=bool)
         executed = None  # the actions, copied when an env reports an action it carried out (the tank mask)
         real_next_dicts, first_obs_of_reset, outcomes = [], {}, {}
-        self._final_frames = {}
+        if self._final_frames:  # the last step's ended episodes; most steps end none
+            self._final_frames.clear()
         for k, env in enumerate(self._envs):
             live = env.agents
             step_actions = {agent: actions[j][k] for j, agent in enumerate(self.agents) if agent in live}

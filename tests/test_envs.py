@@ -1,5 +1,6 @@
 """cleanrl_marl.envs: ids, errors, reward modes, auto-reset, seeding, agent death."""
 
+import importlib
 import os
 import re
 import subprocess
@@ -86,8 +87,6 @@ def test_episodes_auto_reset_after_25_steps_with_real_final_observation(backend)
 @pytest.mark.parametrize("env_id", ["tank_scoring", "tank_battle"])
 def test_a_rendered_copy_shows_its_episode_s_last_frame_after_the_step_that_ended_it(env_id):
     # a video (--capture-video, tank_gif.py) ends on the episode's last frame, not on the next start
-    import importlib
-
     spec = REGISTRY[env_id]
     envs = make_env(env_id, 1, max_cycles=4, render_mode="rgb_array")
     direct = importlib.import_module(spec.module).parallel_env(

@@ -347,8 +347,8 @@ class ObservationBuilder:
         rows = []
         for j, index in enumerate(indices):
             up, right, down, left = game.free_directions(tanks[index])  # blocked: 1 where not free
-            row = [1 - up, 1 - right, 1 - down, 1 - left, time_left, stalls[j] / STALL_STEPS if stalls is not None else 0.0,
-                   0.0, 0.0, 0.0, 0.0]
+            stalled = stalls[j] / STALL_STEPS if stalls is not None else 0.0
+            row = [1 - up, 1 - right, 1 - down, 1 - left, time_left, stalled, 0.0, 0.0, 0.0, 0.0]
             if lines is not None:
                 for way in lines[j]:  # mostly none
                     row[6 + way] = 1.0
