@@ -5,12 +5,16 @@ advance, so the sampler is not timed), no rendering; resets are included. Every 
 in the same process, interleaved over several rounds, and reported as a ratio to mpe2
 (these machines are noisy, so only the ratios mean much).
 
-    python benchmark/tank_speed.py [--seconds 0.5] [--rounds 8] [--profile scoring|battle]
+    python benchmark/tank_speed.py [--seconds 0.5] [--rounds 8] [--profile scoring|battle] [--rule-costs]
 
 ``--reference DIR`` also times another version of the package in the same rounds (DIR is
 its ``tank/tank`` folder, e.g. from ``git archive <commit> tank/tank | tar -x -C /tmp/old``)
-and prints each tank env's rate as a ratio to that version's (the shipped workbooks are read
-from the installed package for both).
+and prints each tank env's rate as a ratio to that version's (each version reads its own
+shipped workbooks).
+
+``--rule-costs`` also times the shipped maps with their observation and shaping rules switched
+off one by one (cumulatively, with ``Scenario.replace_rules``) and prints what each costs per
+step in microseconds: where the step's time goes beyond the paper's game.
 """
 
 from __future__ import annotations
@@ -58,6 +62,41 @@ def tank_envs(package, scenarios: Path | None = None) -> dict:
     return envs
 
 
+# (name, workbook, env arguments, rules switched off so far): each row switches one more rule off
+RULE_STEPS = [
+    ("scoring.xlsx", "scoring", {}, {}),
+    ("  without observe_stall", "scoring", {}, {"observe_stall": False}),
+    ("  and without the status slot", "scoring", {}, {"observe_stall": False, "observe_status": False}),
+    ("battle.xlsx, easy bot", "battle", {}, {}),
+    ("  without observe_lines", "battle", {}, {"observe_lines": False}),
+    ("  and without the status slot", "battle", {}, {"observe_lines": False, "observe_status": False}),
+    ("  and without reward_base_distance", "battle", {},
+     {"observe_lines": False, "observe_status": False, "reward_base_distance": 0.0}),
+    ("battle.xlsx, both teams agents", "battle", {"controlled_teams": ("red", "blue")}, {}),
+    ("  without observe_lines", "battle", {"controlled_teams": ("red", "blue")}, {"observe_lines": False}),
+    ("  and without the status slot", "battle", {"controlled_teams": ("red", "blue")},
+     {"observe_lines": False, "observe_status": False}),
+    ("  and without reward_base_distance", "battle", {"controlled_teams": ("red", "blue")},
+     {"observe_lines": False, "observe_status": False, "reward_base_distance": 0.0}),
+]
+RULES_PREFIX = "rules: "  # name prefix of the --rule-costs envs
+
+
+def rule_cost_envs() -> dict:
+    """The --rule-costs envs: the shipped scoring and battle maps with rules switched off (RULE_STEPS)."""
+    import tank
+    from tank.env import shipped_scenario
+    from tank.scenario import load_scenario
+
+    envs = {}
+    for row, (_, task, kwargs, off) in enumerate(RULE_STEPS):
+        module = tank.scoring_v0 if task == "scoring" else tank.battle_v0
+        scenario = load_scenario(shipped_scenario(f"{task}.xlsx")).replace_rules(**off)
+        envs[f"{RULES_PREFIX}{row}"] = lambda module=module, scenario=scenario, kwargs=kwargs: module.parallel_env(
+            scenario=scenario, **kwargs)
+    return envs
+
+
 def import_reference(folder: Path):
     """Import the tank package in ``folder`` under the name ``tank_reference`` (its imports are relative)."""
     if not (folder / "__init__.py").is_file():
@@ -68,7 +107,7 @@ def import_reference(folder: Path):
     return importlib.import_module("tank_reference")
 
 
-def make_envs(reference: Path | None = None) -> dict:
+def make_envs(reference: Path | None = None, rule_costs: bool = False) -> dict:
     from mpe2 import simple_spread_v4
 
     import tank
@@ -78,6 +117,8 @@ def make_envs(reference: Path | None = None) -> dict:
     if reference is not None:
         old = tank_envs(import_reference(reference), scenarios=reference / "scenarios")
         envs.update({OLD + name: make for name, make in old.items()})
+    if rule_costs:
+        envs.update(rule_cost_envs())
     return envs
 
 
@@ -113,9 +154,11 @@ def main() -> None:
     parser.add_argument("--profile", choices=["scoring", "battle"], help="also print a cProfile of this task")
     parser.add_argument("--reference", type=Path, metavar="DIR",
                         help="an older tank/tank folder to time beside the installed package")
+    parser.add_argument("--rule-costs", action="store_true",
+                        help="also time the shipped maps with their new rules switched off one by one")
     args = parser.parse_args()
 
-    factories = make_envs(args.reference)
+    factories = make_envs(args.reference, args.rule_costs)
     envs = {name: make() for name, make in factories.items()}
     rates: dict[str, list[float]] = {name: [] for name in envs}
     for _ in range(args.rounds):  # short interleaved rounds: load changes hit every env alike
@@ -125,12 +168,23 @@ def main() -> None:
     print(f"{'environment':45s} {'steps/s':>10s} {'x mpe2':>8s}{old_column}   (median over {args.rounds} rounds; "
           "ratios per round)")
     for name, values in rates.items():
+        if name.startswith(RULES_PREFIX):
+            continue
         line = f"{name:45s} {statistics.median(values):10.0f} {median_ratio(values, rates[REFERENCE]):8.2f}"
         old_name = OLD + SAME_GAME_AS.get(name, name)
         if old_name in rates:
             line += f" {median_ratio(values, rates[old_name]):8.2f}"
         print(line)
 
+    if args.rule_costs:
+        print(f"\n{'rules switched off, one more each row':45s} {'us/step':>10s} {'saves':>8s}   (medians over "
+              f"{args.rounds} rounds)")
+        previous = None
+        for row, (name, *_) in enumerate(RULE_STEPS):
+            micros = 1e6 / statistics.median(rates[f"{RULES_PREFIX}{row}"])
+            saved = "" if name[0] != " " else f"{previous - micros:8.1f}"
+            print(f"{name:45s} {micros:10.1f} {saved}")
+            previous = micros
     if args.profile:
         name = "tank scoring (3 tanks)" if args.profile == "scoring" else "tank battle (3 v 3 easy bot)"
         profiler = cProfile.Profile()

@@ -35,27 +35,39 @@ class ScriptedBot:
 
     def command(self, game: Game, tank_index: int) -> tuple[float, float, float]:
         """:meth:`act` as a python tuple (what the env hands to :meth:`Game.step` without numpy)."""
-        tank = game.tanks[tank_index]
-        if not tank.alive:
-            return _IDLE
-        if self.difficulty == "easy":
-            direction, shoot = self._wander(game, tank)
-        else:
-            direction, shoot = self._hunt(game, tank)
-        x, y = _STICK[direction]
-        return x, y, 1.0 if shoot else -1.0
+        return self.commands(game, [tank_index])[0]
 
-    def _wander(self, game: Game, tank: Tank) -> tuple[int, bool]:
+    def commands(self, game: Game, indices: list[int]) -> list[tuple[float, float, float]]:
+        """:meth:`command` of each tank of ``indices``, in that order (the order of the random draws): the
+        enemy tiles are listed once per team, not once per tank."""
+        enemies_of: dict[int, list[tuple[int, int]]] = {}  # team -> tiles of its live enemies
+        out = []
+        for index in indices:
+            tank = game.tanks[index]
+            if not tank.alive:
+                out.append(_IDLE)
+                continue
+            enemies = enemies_of.get(tank.team)
+            if enemies is None:
+                enemies = enemies_of[tank.team] = _enemies(game, tank.team)
+            if self.difficulty == "easy":
+                direction, shoot = self._wander(game, tank, enemies)
+            else:
+                direction, shoot = self._hunt(game, tank, enemies)
+            x, y = _STICK[direction]
+            out.append((x, y, 1.0 if shoot else -1.0))
+        return out
+
+    def _wander(self, game: Game, tank: Tank, enemies: list[tuple[int, int]]) -> tuple[int, bool]:
         heading = self._heading.get(tank.index, tank.facing)
         if not _free(game, tank, heading) or self.rng.random() < 0.1:
             heading = int(self.rng.integers(4))
         self._heading[tank.index] = heading
         # the shot leaves after the turn to heading
-        sighted = _enemy_in_line(game, tank, _enemies(game, tank)) == heading
+        sighted = _enemy_in_line(game, tank, enemies) == heading
         return heading, sighted and self.rng.random() < 0.5
 
-    def _hunt(self, game: Game, tank: Tank) -> tuple[int, bool]:
-        enemies = _enemies(game, tank)
+    def _hunt(self, game: Game, tank: Tank, enemies: list[tuple[int, int]]) -> tuple[int, bool]:
         line = _enemy_in_line(game, tank, enemies)
         if line is not None:
             return line, True
@@ -89,9 +101,8 @@ def _free(game: Game, tank: Tank, direction: int) -> bool:
     return bool(game.free_directions(tank)[direction])
 
 
-def _enemies(game: Game, tank: Tank) -> list[tuple[int, int]]:
-    """Tiles of the live enemy tanks, then the live enemy base."""
-    team = tank.team
+def _enemies(game: Game, team: int) -> list[tuple[int, int]]:
+    """Tiles of ``team``'s live enemy tanks, then of its live enemy base."""
     enemies = [(other.row, other.col) for other in game.live_tanks if other.team != team]
     enemies += [(base.row, base.col) for base in game.bases if base.alive and base.team != team]
     return enemies
@@ -100,7 +111,12 @@ def _enemies(game: Game, tank: Tank) -> list[tuple[int, int]]:
 def _nearest(tank: Tank, tiles: list[tuple[int, int]]) -> tuple[int, int] | None:
     """The first of ``tiles`` at the smallest Manhattan distance from ``tank``, None if there are none."""
     row, col = tank.row, tank.col
-    return min(tiles, key=lambda rc: abs(rc[0] - row) + abs(rc[1] - col), default=None)
+    nearest, nearest_distance = None, None
+    for tile in tiles:  # a loop, not min(key=...): one call fewer per tile
+        distance = abs(tile[0] - row) + abs(tile[1] - col)
+        if nearest_distance is None or distance < nearest_distance:
+            nearest, nearest_distance = tile, distance
+    return nearest
 
 
 def _enemy_in_line(game: Game, tank: Tank, enemies: list[tuple[int, int]]) -> int | None:

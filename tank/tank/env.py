@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import warnings
 from importlib import resources
@@ -292,8 +291,9 @@ class TankEnv(ParallelEnv):
             for i in rows:
                 move_x, move_y, shoot = commands[i]
                 commands[i] = [*masked_move(move_x, move_y, game.free_directions(game.tanks[i])), shoot]
-        for i in self._bot_tanks:
-            commands[i] = self._bot.command(game, i)
+        if self._bot_tanks:
+            for i, command in zip(self._bot_tanks, self._bot.commands(game, self._bot_tanks)):
+                commands[i] = command
         return commands
 
     def _agent_actions(self, actions: dict[str, Any], agents: list[str]) -> list[list[float]]:
@@ -303,16 +303,17 @@ class TankEnv(ParallelEnv):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
         if actions.keys() != self._agent_set(agents):
             self._check_agent_names(actions)
-        values = [actions[agent] for agent in agents]
-        for value in values:  # the usual case, float32 arrays of shape (3,), skips the full check
+        commands = []
+        for agent in agents:  # the usual case, float32 arrays of shape (3,), skips the full check
+            value = actions[agent]
             if value.__class__ is not np.ndarray or value.dtype is not _FLOAT32 or value.shape != ACTION_SHAPE:
-                return [self.check_action(agent, value).tolist() for agent, value in zip(agents, values)]
-        commands = [value.tolist() for value in values]
-        flat = [x for command in commands for x in command]  # python builtins beat numpy on a few values
-        # a NaN or infinity makes the sum non-finite (float32 values cannot overflow a float64 sum)
-        if not (math.isfinite(sum(flat)) and min(flat) >= -1.0 and max(flat) <= 1.0):
-            for agent, value in zip(agents, values):
+                return [self.check_action(agent, actions[agent]).tolist() for agent in agents]
+            command = value.tolist()
+            move_x, move_y, shoot = command  # python comparisons beat numpy on a few values; one
+            # with NaN is False, so this also refuses NaN (and the infinities)
+            if not (-1.0 <= move_x <= 1.0 and -1.0 <= move_y <= 1.0 and -1.0 <= shoot <= 1.0):
                 self.check_action(agent, value)
+            commands.append(command)
         return commands
 
     @staticmethod

@@ -291,13 +291,23 @@ class Game:
             lines.append(ways)
         return lines
 
+    def blocked_sides(self, indices: list[int]) -> list[tuple[int, int, int, int]]:
+        """For each tank of ``indices``, 1 where a wall, base or the map edge blocks its way (up, right, down,
+        left), 0 where it is free: one minus :meth:`move_mask`, as python tuples."""
+        tanks = self.tanks
+        return [self._blocked_at(tanks[i].row, tanks[i].col) for i in indices]
+
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
         return self._free_at(tank.row, tank.col)
 
-    def _free_at(self, row: int, col: int) -> tuple[int, int, int, int]:
+    def _blocked_at(self, row: int, col: int) -> tuple[int, int, int, int]:
         b, r, c = self.blocked, row + 1, col + 1  # blocked is padded by one tile
-        return 1 - b[r - 1][c], 1 - b[r][c + 1], 1 - b[r + 1][c], 1 - b[r][c - 1]
+        return b[r - 1][c], b[r][c + 1], b[r + 1][c], b[r][c - 1]  # up, right, down, left
+
+    def _free_at(self, row: int, col: int) -> tuple[int, int, int, int]:
+        up, right, down, left = self._blocked_at(row, col)
+        return 1 - up, 1 - right, 1 - down, 1 - left
 
     def _nearest_point_distance(self, tank: Tank) -> int:
         return self._point_distances()[tank.row][tank.col]
@@ -444,9 +454,11 @@ class Game:
     def _shape_toward_enemy_bases(self, live: list[Tank]) -> None:
         rewards, previous, per_tile = self._rewards, self._base_distance, self.rules.reward_base_distance
         for tank in live:
-            distance = self.enemy_base_distance(tank)
-            rewards[tank.index] += per_tile * (previous[tank.index] - distance)
-            previous[tank.index] = distance
+            rows = self._enemy_base_rows[tank.team]  # enemy_base_distance's table, read without its call
+            if rows is not None:  # no enemy base: the distance stays 0
+                distance = rows[tank.row][tank.col]
+                rewards[tank.index] += per_tile * (previous[tank.index] - distance)
+                previous[tank.index] = distance
 
     def _respawn_point(self, here: tuple[int, int]) -> None:
         """Move the collected point ``here`` to another candidate: free of points and tanks if possible."""

@@ -39,7 +39,8 @@ STATUS_WIDTH = len(STATUS_NAMES)
 IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
 WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH
-_ROWS_CACHE_SIZE = 4096  # slot-row arrays kept per builder, one per (observers, point orders)
+_NO_LINES = (0.0,) * 4  # the enemy_line_* numbers of the status slot with no enemy in line
+_INDEX_CACHE_SIZE = 4096  # gather indices kept per builder, one per (observers, point orders)
 _ONE_HOT = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))  # per facing
 # channels of Game.views[team] (IMAGE_CHANNELS): stone, brick, friendly units, enemy units, friendly bullets,
 # enemy bullets; the unit and bullet layers of team t are + 0 in its own view, + 1 in the other team's
@@ -193,10 +194,19 @@ def observation_layout(scenario: Scenario) -> ObservationLayout:
 class ObservationBuilder:
     """Builds observations and states of a :class:`Game` with few numpy operations per step.
 
-    Each step, one table of absolute unit features is filled (rows: tanks, bases, points,
-    one zero row); an observation gathers its slots from that table by a fixed index
-    array per tank, subtracts its own position, and slices its image from the game's
-    padded layers.
+    Everything an observation's features hold is first written into one flat float32 table:
+
+    * a slot-wide row of absolute features (FEATURE_NAMES, relative columns 0) for each base and
+      active point, then a zero row: written only when a base is hit or a point collected;
+    * a row per tank, then, for the k observers of the step, their status slots (rule
+      ``observe_status``) and one block each of their positions relative to every tank, base and
+      point: written every step, from one python list in one assignment.
+
+    An observation's features are then one gather from the table, by an index array that depends
+    only on the observers and their point orders (cached), and its image is a slice of the game's
+    padded layers. Each numpy call costs more than the few numbers it handles here, so the step's
+    numbers are made in python: a relative position is the difference of two python floats that
+    hold float32 positions, which is exact, so it equals numpy's float32 subtraction.
     """
 
     def __init__(self, scenario: Scenario):
@@ -204,34 +214,50 @@ class ObservationBuilder:
         self.scenario = scenario
         self.n_tanks = sum(len(s) for s in scenario.spawns)
         self.n_points = scenario.rules.active_points
-        self._base_row = self.n_tanks  # rows n_tanks, n_tanks+1: base of team 0, 1
-        self._point_row = self.n_tanks + 2
+        # table rows: the bases of team 0 and 1, the active points, the zero row, the tanks
+        self._base_row, self._point_row = 0, 2
         self._zero_row = self._point_row + self.n_points
-        self._table = np.zeros((self._zero_row + 1, SLOT_WIDTH), dtype=np.float32)
+        self._tank_row = self._zero_row + 1
+        self._has_bases = any(b is not None for b in scenario.bases)
+        # the rows that have a position to be relative to: tanks, the bases (if the map has any), points
+        self._positioned_rows = (list(range(self._tank_row, self._tank_row + self.n_tanks))
+                                 + [self._base_row, self._base_row + 1] * self._has_bases
+                                 + list(range(self._point_row, self._zero_row)))
+        self._observe_status = scenario.rules.observe_status
+        self._observe_stall = scenario.rules.observe_stall
+        self._observe_lines = scenario.rules.observe_lines
+        # after the rows, for the k observers of a step (in the order observe() is given them): their
+        # status slots (STATUS_WIDTH numbers each), then one block each: the rel_row of every positioned
+        # row, then their rel_col
+        self._tanks_start = self._tank_row * SLOT_WIDTH  # where each step's one write starts
+        self._observers_start = (self._tank_row + self.n_tanks) * SLOT_WIDTH
+        self._status_width = STATUS_WIDTH if self._observe_status else 0
+        self._block_size = 2 * len(self._positioned_rows)
+        self._table = np.zeros(self._observers_start + self.n_tanks * (self._status_width + self._block_size),
+                               dtype=np.float32)
         self._slot_rows = np.stack([self._slot_rows_of(i) for i in range(self.n_tanks)])
-        self._n_tank_values = self.n_tanks * SLOT_WIDTH  # table rows 0 .. n_tanks - 1, flattened
-        self._inv_row = 1.0 / max(scenario.height - 1, 1)
-        self._inv_col = 1.0 / max(scenario.width - 1, 1)
-        # per observer list: (table rows of its slots, whether any slot is always empty)
-        self._rows_cache: dict[tuple[int, ...], tuple[np.ndarray, bool]] = {}
+        # the row and col feature of each tile, the float32 that the table holds, as python floats (the
+        # difference of two float32 in [0, 1] is exact in a python float)
+        inv_row, inv_col = 1.0 / max(scenario.height - 1, 1), 1.0 / max(scenario.width - 1, 1)
+        self._row_position = (np.arange(scenario.height) * inv_row).astype(np.float32).tolist()
+        self._col_position = (np.arange(scenario.width) * inv_col).astype(np.float32).tolist()
+        # per observer list (and point orders): the gather index of the observations' features
+        self._index_cache: dict[tuple, np.ndarray] = {}
         # layout numbers as plain attributes: observe() runs every step
         self._n_slots, self._n_features = self.layout.n_slots, self.layout.n_features
         self._size, self._image_shape = self.layout.size, self.layout.image_shape
-        self._own_slot = self.layout.slot_offset("friendly_tanks") // SLOT_WIDTH
         self._first_point_slot = self.layout.slot_offset("points") // SLOT_WIDTH if self.n_points else None
-        self._status_offset = self.layout.slot_offset("status") if scenario.rules.observe_status else None
-        self._observe_stall = scenario.rules.observe_stall
-        self._observe_lines = scenario.rules.observe_lines
-        self._n_unit_slots = self._n_slots - (self._status_offset is not None)
         self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
         self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
         self._point_tables: list[list[list[int]]] = []  # game.point_distance_table of each ordered point
-        self._points: tuple[tuple[int, int], ...] | None = None  # the points the table holds
-        self._base_hp: list[float] | None = None  # the base HPs the table holds
-        self.state_size = self._zero_row * SLOT_WIDTH + N_LAYERS * scenario.height * scenario.width
+        self._fixed_key: tuple | None = None  # the base HPs and points that the table's rows hold
+        self._fixed_positions: tuple[list, list] = ([], [])  # the positions of the base and point rows
+        # tanks, bases, points (not the zero row), then the layers
+        self.state_size = (self.n_tanks + self._zero_row) * SLOT_WIDTH + N_LAYERS * scenario.height * scenario.width
 
     def _slot_rows_of(self, index: int) -> np.ndarray:
-        """Table rows that fill the slots of tank ``index``'s observation, in slot order."""
+        """Table rows that fill the slots of tank ``index``'s observation, in slot order (the status slot:
+        the zero row, its numbers come from the observer's block)."""
         spawns = self.scenario.spawns
         team = 0 if index < len(spawns[0]) else 1
         team_rows = [list(range(len(spawns[0]))), list(range(len(spawns[0]), self.n_tanks))]
@@ -243,117 +269,143 @@ class ObservationBuilder:
                 rows.append(self._base_row + 1 - team)
             elif kind == "friendly_tanks":
                 own = [index] + [i for i in team_rows[team] if i != index]
-                rows += own + [self._zero_row] * (count - len(own))
+                rows += [self._tank_row + i for i in own] + [self._zero_row] * (count - len(own))
             elif kind == "enemy_tanks":
                 enemy = team_rows[1 - team]
-                rows += enemy + [self._zero_row] * (count - len(enemy))
+                rows += [self._tank_row + i for i in enemy] + [self._zero_row] * (count - len(enemy))
             elif kind == "points":
                 rows += range(self._point_row, self._point_row + count)
-            elif kind == "status":  # filled per observer in observe()
+            elif kind == "status":
                 rows.append(self._zero_row)
         return np.array(rows, dtype=np.intp)
 
-    def _fill_table(self, game: Game) -> None:
-        inv_row, inv_col = self._inv_row, self._inv_col
-        table = self._table
-        alive = True  # every tank and base (points always are)
+    def _feature_index(self, slot_rows: np.ndarray) -> np.ndarray:
+        """The gather index (k, n_features) into the table of the k observers whose slots hold ``slot_rows``
+        (k, n_slots): each slot's row, with its rel_row and rel_col from the observer's block; the status
+        slot from the observer's status numbers."""
+        k = len(slot_rows)
+        index = slot_rows[:, :, None] * SLOT_WIDTH + np.arange(SLOT_WIDTH)  # (k, n_slots, SLOT_WIDTH)
+        statuses = self._observers_start + self._status_width * np.arange(k)
+        blocks = self._observers_start + self._status_width * k + self._block_size * np.arange(k)
+        where = {row: n for n, row in enumerate(self._positioned_rows)}
+        n_positioned = len(self._positioned_rows)
+        zero = self._zero_row * SLOT_WIDTH
+        for slot in range(self._n_slots - self._observe_status):
+            rows = slot_rows[:, slot]
+            present = rows != self._zero_row
+            offsets = np.array([where.get(row, 0) for row in rows])
+            index[:, slot, 4] = np.where(present, blocks + offsets, zero)
+            index[:, slot, 5] = np.where(present, blocks + n_positioned + offsets, zero)
+        if self._observe_status:  # the last slot: the observer's status numbers, then zeros
+            index[:, -1, :] = zero
+            index[:, -1, :STATUS_WIDTH] = statuses[:, None] + np.arange(STATUS_WIDTH)
+        return index.reshape(k, -1)
+
+    def _fixed_positions_of(self, game: Game) -> tuple[list, list]:
+        """The positions of the base and point rows (rows, cols; None for a destroyed base), with the base,
+        point and zero rows written into the table when they changed (a base hit, a point collected)."""
+        key = (tuple(base.hp for base in game.bases), tuple(game.points))
+        if key != self._fixed_key:
+            self._fixed_key = key
+            row_position, col_position = self._row_position, self._col_position
+            bases, base_rows, base_cols = [_ZERO_SLOT, _ZERO_SLOT], [None, None], [None, None]
+            for base in game.bases:
+                if base.alive:
+                    r, c = row_position[base.row], col_position[base.col]
+                    bases[base.team] = (1.0, base.hp / base.max_hp, r, c) + _ZERO_SLOT[4:]
+                    base_rows[base.team], base_cols[base.team] = r, c
+            values = [*bases[0], *bases[1]]
+            point_rows, point_cols = [], []
+            for pr, pc in game.points:
+                r, c = row_position[pr], col_position[pc]
+                values += (1.0, 0.0, r, c) + _ZERO_SLOT[4:]
+                point_rows.append(r)
+                point_cols.append(c)
+            self._table[: len(values)] = values  # the zero row after them stays zero
+            if self._has_bases:
+                self._fixed_positions = (base_rows + point_rows, base_cols + point_cols)
+            else:
+                self._fixed_positions = (point_rows, point_cols)
+        return self._fixed_positions
+
+    def _fill_table(self, game: Game, indices: list[int]) -> None:
+        """Write the table's rows as ``game`` stands, and the blocks of the observers ``indices``."""
+        row_position, col_position = self._row_position, self._col_position
+        tanks = game.tanks
         # one conversion from a flat python list is cheaper than a numpy operation per column
         values: list[float] = []
-        for t in game.tanks:
+        rows: list[float | None] = []  # positions of the positioned rows, None where a unit is destroyed
+        cols: list[float | None] = []
+        for t in tanks:
             if t.alive:
-                values += (1.0, t.hp / t.max_hp, t.row * inv_row, t.col * inv_col, 0.0, 0.0, *_ONE_HOT[t.facing],
+                r, c = row_position[t.row], col_position[t.col]
+                values += (1.0, t.hp / t.max_hp, r, c, 0.0, 0.0, *_ONE_HOT[t.facing],
                            t.cooldown / t.unit.fire_cooldown)
             else:
+                r = c = None
                 values += _ZERO_SLOT
-                alive = False
-        # the tank rows lead the table: fill them through a flat view made here (a stored view
-        # would not survive a copy; ravel() is the cheapest way to make one)
-        table.ravel()[: self._n_tank_values] = values
-        if game.bases:
-            base_hp = [base.hp for base in game.bases]  # bases never move: their rows change with HP only
-            if base_hp != self._base_hp:
-                self._base_hp = base_hp
-                bases = [_ZERO_SLOT, _ZERO_SLOT]
-                for base in game.bases:
-                    if base.alive:
-                        hp = base.hp / base.max_hp
-                        bases[base.team] = (1.0, hp, base.row * inv_row, base.col * inv_col) + _ZERO_SLOT[4:]
-                table[self._base_row : self._base_row + 2] = bases
-            alive = alive and all(base_hp)  # a base is destroyed at 0 HP
-        points = tuple(game.points)
-        if points and points != self._points:  # points move only when collected
-            self._points = points
-            table[self._point_row : self._zero_row] = [
-                (1.0, 0.0, r * inv_row, c * inv_col) + _ZERO_SLOT[4:] for r, c in points
-            ]
-        self._units_alive = alive  # then no slot needs zeroing for the dead
+            rows.append(r)
+            cols.append(c)
+        fixed_rows, fixed_cols = self._fixed_positions_of(game)
+        rows += fixed_rows
+        cols += fixed_cols
+        everyone_alive = None not in rows
+        if self._observe_status:
+            values += self._status_values(game, indices)
+        for i in indices:  # the observer's block (a destroyed observer: where it died)
+            own_row, own_col = row_position[tanks[i].row], col_position[tanks[i].col]
+            if everyone_alive:
+                values += [r - own_row for r in rows]
+                values += [c - own_col for c in cols]
+            else:  # a destroyed unit's slot is all zeros
+                values += [0.0 if r is None else r - own_row for r in rows]
+                values += [0.0 if c is None else c - own_col for c in cols]
+        start = self._tanks_start
+        self._table[start : start + len(values)] = values
 
     def observe(self, game: Game, indices: list[int]) -> np.ndarray:
         """Observations of tanks ``indices``: float32 (len(indices), layout.size), a fresh array."""
-        self._fill_table(game)
+        self._fill_table(game, indices)
         key = tuple(indices)
-        orders = None
         if self._first_point_slot is not None:
-            orders = self._point_orders(game, indices)
-            key = (key, orders)
-        cached = self._rows_cache.get(key)
-        if cached is None:
-            rows = self._slot_rows[list(indices)]
-            if orders is not None:
+            key = (key, self._point_orders(game, indices))
+        feature_index = self._index_cache.get(key)
+        if feature_index is None:
+            slot_rows = self._slot_rows[list(indices)]
+            if self._first_point_slot is not None:
                 point_slots = slice(self._first_point_slot, self._first_point_slot + self.n_points)
-                rows[:, point_slots] = self._point_row + np.array(orders, dtype=np.intp)
-            if len(self._rows_cache) >= _ROWS_CACHE_SIZE:  # many points: many orders
-                self._rows_cache.clear()
-            # an empty unit slot (the status slot is written whole below, its relative columns too)
-            unit_rows = rows[:, : self._n_unit_slots]
-            cached = self._rows_cache[key] = (rows, bool((unit_rows == self._zero_row).any()))
-        rows, has_empty_slot = cached
+                slot_rows[:, point_slots] = self._point_row + np.array(key[1], dtype=np.intp)
+            if len(self._index_cache) >= _INDEX_CACHE_SIZE:  # many points: many orders
+                self._index_cache.clear()
+            feature_index = self._index_cache[key] = self._feature_index(slot_rows)
         k, n_features = len(indices), self._n_features
-        # the slots are worked on in a small array of their own and then copied into ``out``:
-        # numpy is faster on a fresh contiguous array than on strided views of ``out``
-        features = self._table.take(rows, axis=0)  # (k, n_slots, SLOT_WIDTH)
-        # relative positions: unit minus own tank (a destroyed tank: where it died); absent units stay 0
-        tanks = game.tanks
-        everyone_alive = self._units_alive
-        if everyone_alive or all(tanks[i].alive for i in indices):
-            own = features[:, self._own_slot : self._own_slot + 1, 2:4]
-        else:
-            own = np.array([(tanks[i].row * self._inv_row, tanks[i].col * self._inv_col) for i in indices],
-                           dtype=np.float32)[:, None, :]
-        # assigned from a temporary, not computed with out=: a ufunc checks an out= array that
-        # shares memory with its inputs slowly
-        relative = features[:, :, 4:6]
-        relative[...] = features[:, :, 2:4] - own
-        if has_empty_slot or not everyone_alive:  # zero the relative position of absent units (alive = 0)
-            relative[...] = relative * features[:, :, :1]
-        if self._status_offset is not None:  # the last slot, over the zero row it was gathered from: one write
-            features[:, -1, :STATUS_WIDTH] = self._status_rows(game, indices)
         out = np.empty((k, self._size), dtype=np.float32)
-        out[:, :n_features] = features.reshape(k, n_features)
+        out[:, :n_features] = self._table.take(feature_index)
         images = out[:, n_features:].reshape(k, *self._image_shape)
-        views = game.views
+        tanks, views = game.tanks, game.views
         for j, index in enumerate(indices):
             tank = tanks[index]
             # views are padded by WINDOW // 2, so the window centred on the tank starts at (row, col)
             images[j] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
         return out
 
-    def _status_rows(self, game: Game, indices: list[int]) -> list[list[float]]:
-        """The status slot (:data:`STATUS_NAMES`) of each observer of ``indices``, as python lists: built in
-        python and written in one numpy assignment, cheaper at a few tanks than a numpy operation per column."""
-        tanks, time_left = game.tanks, (game.max_steps - game.step_count) / game.max_steps
+    def _status_values(self, game: Game, indices: list[int]) -> list[float]:
+        """The status slots (:data:`STATUS_NAMES`) of the observers ``indices``, one after the other, flat."""
+        time_left = (game.max_steps - game.step_count) / game.max_steps
         stalls = game.stalled_steps(indices) if self._observe_stall else None
         lines = game.enemy_lines(indices) if self._observe_lines else None
-        rows = []
-        for j, index in enumerate(indices):
-            up, right, down, left = game.free_directions(tanks[index])  # blocked: 1 where not free
-            stalled = stalls[j] / STALL_STEPS if stalls is not None else 0.0
-            row = [1 - up, 1 - right, 1 - down, 1 - left, time_left, stalled, 0.0, 0.0, 0.0, 0.0]
-            if lines is not None:
-                for way in lines[j]:  # mostly none
-                    row[6 + way] = 1.0
-            rows.append(row)
-        return rows
+        values: list[float] = []
+        for j, sides in enumerate(game.blocked_sides(indices)):
+            values += sides
+            values += (time_left, 0.0 if stalls is None else stalls[j] / STALL_STEPS)
+            if lines is None or not lines[j]:  # mostly none
+                values += _NO_LINES
+            else:
+                bits = [0.0, 0.0, 0.0, 0.0]
+                for way in lines[j]:
+                    bits[way] = 1.0
+                values += bits
+        return values
 
     def mirror(self, observations: np.ndarray) -> np.ndarray:
         """``observations`` (k, layout.size) as a tank would see the map upside down (rows reversed), in
@@ -363,11 +415,11 @@ class ObservationBuilder:
         mirrored top to bottom (battle.xlsx) a blue tank's mirrored observation reads as a red tank's."""
         k, n_slots = len(observations), self._n_slots
         features = observations[:, : self._n_features].reshape(k, n_slots, SLOT_WIDTH)
-        units = features[:, : n_slots - 1] if self._status_offset is not None else features
+        units = features[:, : n_slots - 1] if self._observe_status else features
         units[:, :, 2] = units[:, :, 0] - units[:, :, 2]  # alive (1) - row; absent units are all zeros
         units[:, :, 4] = -units[:, :, 4]
         units[:, :, [6, 8]] = units[:, :, [8, 6]]
-        if self._status_offset is not None:  # blocked_up / blocked_down and enemy_line_up / enemy_line_down
+        if self._observe_status:  # blocked_up / blocked_down and enemy_line_up / enemy_line_down
             features[:, -1, [0, 2, 6, 8]] = features[:, -1, [2, 0, 8, 6]]
         images = observations[:, self._n_features :].reshape(k, *self._image_shape)
         images[...] = images[:, :, ::-1].copy()
@@ -395,6 +447,8 @@ class ObservationBuilder:
     def state(self, game: Game) -> np.ndarray:
         """Global state: absolute features of every tank, base and point, then the 6 full-map
         layers (stone, brick, red units, blue units, red bullets, blue bullets), flattened."""
-        self._fill_table(game)
+        self._fill_table(game, [])
         p = game.pad
-        return np.concatenate((self._table[: self._zero_row].ravel(), game.layers[:, p:-p, p:-p].ravel()))
+        table = self._table
+        tanks, bases_and_points = table[self._tanks_start : self._observers_start], table[: self._zero_row * SLOT_WIDTH]
+        return np.concatenate((tanks, bases_and_points, game.layers[:, p:-p, p:-p].ravel()))

@@ -11,7 +11,7 @@ from tank.game import LEFT as L
 from tank.game import RIGHT as R
 from tank.game import UP as U
 from tank.observation import ObservationBuilder
-from tank.scenario import BRICK, EMPTY
+from tank.scenario import BRICK, EMPTY, load_scenario
 
 # joystick actions [move_x, move_y, shoot]
 UP, RIGHT, DOWN, LEFT = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1)
@@ -338,6 +338,27 @@ def test_bots_beat_random_play_and_hard_wins_faster():
             steps[difficulty] += env.game.step_count
     assert wins["hard"] == 6 and wins["easy"] >= 4
     assert steps["hard"] * 2 < steps["easy"]
+
+
+@pytest.mark.parametrize("difficulty", ["easy", "hard"])
+def test_a_bot_s_commands_for_a_team_are_its_commands_one_tank_at_a_time(difficulty):
+    """``commands`` lists the enemies once per team; the decisions and the random draws are those of
+    ``command`` called tank by tank, so a whole episode plays out the same."""
+    from tank.bots import ScriptedBot
+    from tank.env import shipped_scenario
+    from tank.game import Game
+
+    games = [Game(load_scenario(shipped_scenario("battle.xlsx"))) for _ in range(2)]
+    for game in games:
+        game.reset(np.random.default_rng(3))
+    together, one_by_one = ScriptedBot(difficulty, seed=5), ScriptedBot(difficulty, seed=5)
+    everyone = list(range(games[0].n_tanks))  # both teams: enemies listed for each
+    while not games[0].over and games[0].step_count < 300:
+        batch = together.commands(games[0], everyone)
+        assert batch == [one_by_one.command(games[1], i) for i in everyone]
+        for game in games:
+            game.step([list(command) for command in batch])
+    assert games[0].step_count > 20 and [t.hp for t in games[0].tanks] == [t.hp for t in games[1].tanks]
 
 
 def test_unknown_bot_difficulty():
