@@ -134,7 +134,7 @@ class Game:
         self._bullet_speed = speeds.pop() if len(speeds) == 1 else 0  # sub-steps per step when all tanks agree
         self._base_tiles = {where for where in scenario.bases if where is not None}
         self._view_upkeep = ViewUpkeep(scenario, pad)
-        self._tank_teams = [team for team in (0, 1) for _ in scenario.spawns[team]]  # team of tanks[i]
+        self._n_red = len(scenario.spawns[0])  # tanks are red's, then blue's
         self._start = self._start_map()
         # distance (tiles) from every tile to every point candidate: Manhattan, or the path around
         # stone walls and bases (rule ``path_distance``); both depend on the scenario only
@@ -387,9 +387,12 @@ class Game:
         self.step_count += 1
         self._check_outcome()
         if any(rewards):
-            team_sums = [0.0, 0.0]
-            for team, reward in zip(self._tank_teams, rewards):
-                team_sums[team] += reward
+            red = blue = 0.0  # added in tank order (not sum(): from Python 3.12 it rounds differently)
+            for reward in rewards[: self._n_red]:
+                red += reward
+            for reward in rewards[self._n_red :]:
+                blue += reward
+            team_sums = [red, blue]
             self.scores[0] += team_sums[0]
             self.scores[1] += team_sums[1]
             if self.rules.shared_reward:
