@@ -257,7 +257,7 @@ class ObservationBuilder:
 
     def _slot_rows_of(self, index: int) -> np.ndarray:
         """Table rows that fill the slots of tank ``index``'s observation, in slot order (the status slot:
-        the zero row, its numbers come from the observer's block)."""
+        the zero row; _feature_index points it at the observer's status numbers)."""
         spawns = self.scenario.spawns
         team = 0 if index < len(spawns[0]) else 1
         team_rows = [list(range(len(spawns[0]))), list(range(len(spawns[0]), self.n_tanks))]

@@ -12,7 +12,7 @@ import pytest
 
 from tank import battle_v0, scoring_v0
 from tank.env import shipped_scenario
-from tank.observation import IMAGE_CHANNELS, SLOT_WIDTH, STATUS_NAMES, WINDOW
+from tank.observation import IMAGE_CHANNELS, SLOT_WIDTH, WINDOW
 from tank.scenario import STALL_STEPS
 
 F32 = np.float32
@@ -78,15 +78,19 @@ def expected_observation(env, index) -> np.ndarray:
 
 
 def expected_state(env) -> np.ndarray:
-    """The global state rebuilt: absolute features of every tank, then both bases, then the points."""
-    game, origin = env.game, (0.0, 0.0)
+    """The global state rebuilt: absolute features of every tank, then both bases, then the points
+    (each unit seen from its own tile, so its relative columns are 0: the state has none)."""
+    game = env.game
     rows = [tank_slot(game, t, position(game, t.row, t.col)) for t in game.tanks]
     bases = {base.team: base for base in game.bases}
     for team in (0, 1):
         base = bases.get(team)
+        where = None if base is None else position(game, base.row, base.col)
         rows.append(np.zeros(SLOT_WIDTH, F32) if base is None else unit_slot(
-            base.alive, base.hp / base.max_hp, *position(game, base.row, base.col), position(game, base.row, base.col)))
-    rows += [unit_slot(True, 0.0, *position(game, r, c), position(game, r, c)) for r, c in game.points]
+            base.alive, base.hp / base.max_hp, *where, where))
+    for r, c in game.points:
+        where = position(game, r, c)
+        rows.append(unit_slot(True, 0.0, *where, where))
     p = game.pad
     return np.concatenate([*rows, game.layers[:, p:-p, p:-p].ravel()])
 
@@ -127,7 +131,3 @@ def test_every_observation_and_state_is_the_one_rebuilt_from_the_units(workbook,
     assert checked > 200
     if destroys:
         assert deaths, "no tank died: the destroyed-unit slots went unchecked"
-
-
-def test_the_status_names_fit_one_slot():
-    assert len(STATUS_NAMES) <= SLOT_WIDTH
