@@ -156,7 +156,7 @@ class Game:
         self.winner: int | None = None  # team id, -1 for a draw, None while undecided
         self.end_reason: str | None = None  # "tanks_destroyed", "base_destroyed", "time_up"; None while it runs
         self.over = False
-        terrain, blocked, tank_at, mask_table = self._start  # copied: the game changes them
+        terrain, blocked, tank_at, mask_table, sides_table = self._start  # copied: the game changes them
         # Hot per-tile lookups use nested python lists: reading one element of a list is several
         # times faster than of a numpy array. ``terrain_rows`` ([row][col]) is the map's one
         # record of walls; ``terrain`` is a numpy copy of it, built on request.
@@ -165,6 +165,7 @@ class Game:
         self.tank_at = [row[:] for row in tank_at]
         self.views = self._view_upkeep.reset()
         self._mask_table = mask_table.copy()
+        self._blocked_sides = list(sides_table)
 
         self.tanks: list[Tank] = []
         for team in (0, 1):
@@ -210,7 +211,7 @@ class Game:
 
     def _start_map(self) -> tuple:
         """The map at the start of every episode (it depends on the scenario only), built once:
-        (terrain, blocked, tank_at, move-mask table)."""
+        (terrain, blocked, tank_at, move-mask table, blocked-sides table)."""
         sc = self.scenario
         terrain = sc.terrain.copy()
         tank_at = [[-1] * self.width for _ in range(self.height)]  # tank index or -1, [row][col]
@@ -222,10 +223,10 @@ class Game:
         for where in sc.bases:
             if where is not None:
                 blocked[where[0] + 1][where[1] + 1] = 1
-        # move masks of every tile (row * width + col), kept in step with ``blocked`` by _set_blocked
-        b = np.array(blocked, dtype=np.int8)
-        free = 1 - np.stack((b[:-2, 1:-1], b[1:-1, 2:], b[2:, 1:-1], b[1:-1, :-2]), axis=-1)  # up, right, down, left
-        return terrain, blocked, tank_at, free.reshape(-1, 4)
+        # the blocked sides of every tile (row * width + col), and the move masks (one minus them, numpy, for
+        # move_masks' gather): both kept in step with ``blocked`` by _set_blocked
+        sides = [_blocked_sides_at(blocked, r, c) for r in range(self.height) for c in range(self.width)]
+        return terrain, blocked, tank_at, 1 - np.array(sides, dtype=np.int8), sides
 
     @property
     def terrain(self) -> np.ndarray:
@@ -294,19 +295,12 @@ class Game:
     def blocked_sides(self, indices: list[int]) -> list[tuple[int, int, int, int]]:
         """For each tank of ``indices``, 1 where a wall, base or the map edge blocks its way (up, right, down,
         left), 0 where it is free: one minus :meth:`move_mask`, as python tuples."""
-        tanks = self.tanks
-        return [self._blocked_at(tanks[i].row, tanks[i].col) for i in indices]
+        tanks, width, sides = self.tanks, self.width, self._blocked_sides
+        return [sides[tanks[i].row * width + tanks[i].col] for i in indices]
 
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
-        return self._free_at(tank.row, tank.col)
-
-    def _blocked_at(self, row: int, col: int) -> tuple[int, int, int, int]:
-        b, r, c = self.blocked, row + 1, col + 1  # blocked is padded by one tile
-        return b[r - 1][c], b[r][c + 1], b[r + 1][c], b[r][c - 1]  # up, right, down, left
-
-    def _free_at(self, row: int, col: int) -> tuple[int, int, int, int]:
-        up, right, down, left = self._blocked_at(row, col)
+        up, right, down, left = self._blocked_sides[tank.row * self.width + tank.col]
         return 1 - up, 1 - right, 1 - down, 1 - left
 
     def _nearest_point_distance(self, tank: Tank) -> int:
@@ -345,8 +339,8 @@ class Game:
                 self._update_mask(nr, nc)
 
     def _update_mask(self, r: int, c: int) -> None:
-        free = self._free_at(r, c)
-        self._mask_table[r * self.width + c] = free
+        sides = self._blocked_sides[r * self.width + c] = _blocked_sides_at(self.blocked, r, c)
+        self._mask_table[r * self.width + c] = [1 - side for side in sides]
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray | list) -> list[float]:
@@ -621,6 +615,13 @@ class Game:
             self.end_reason = "tanks_destroyed"
         elif self.step_count >= self.max_steps and not self.over:
             self.end_reason = "time_up"
+
+
+def _blocked_sides_at(blocked: list[list[int]], row: int, col: int) -> tuple[int, int, int, int]:
+    """1 where ``blocked`` (``Game.blocked``: padded by one tile) blocks the way out of tile (row, col) up,
+    right, down and left, 0 where it is free."""
+    r, c = row + 1, col + 1
+    return blocked[r - 1][c], blocked[r][c + 1], blocked[r + 1][c], blocked[r][c - 1]
 
 
 def _manhattan_distances(scenario: Scenario, point: tuple[int, int]) -> np.ndarray:

@@ -15,7 +15,9 @@ An observation is one flat float32 vector ``[unit features..., image...]``:
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -39,13 +41,20 @@ STATUS_WIDTH = len(STATUS_NAMES)
 IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
 WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH
-_NO_LINES = (0.0,) * 4  # the enemy_line_* numbers of the status slot with no enemy in line
+_FIRST_LINE_BIT = STATUS_NAMES.index("enemy_line_up")  # then right, down, left: the directions' order
 _INDEX_CACHE_SIZE = 4096  # gather indices kept per builder, one per (observers, point orders)
 _ONE_HOT = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))  # per facing
 # channels of Game.views[team] (IMAGE_CHANNELS): stone, brick, friendly units, enemy units, friendly bullets,
 # enemy bullets; the unit and bullet layers of team t are + 0 in its own view, + 1 in the other team's
 STONE_LAYER, BRICK_LAYER, UNIT_LAYER, BULLET_LAYER = 0, 1, 2, 4
 N_LAYERS = len(IMAGE_CHANNELS)
+
+
+@lru_cache(maxsize=None)
+def _float32_packer(count: int) -> struct.Struct:
+    """Packs ``count`` python floats as float32 into a buffer (a numpy array): a few times cheaper than
+    numpy's conversion of a python list, which looks at every element's type first."""
+    return struct.Struct(f"={count}f")
 
 
 class ViewUpkeep:
@@ -199,8 +208,8 @@ class ObservationBuilder:
     * a slot-wide row of absolute features (FEATURE_NAMES, relative columns 0) for each base and
       active point, then a zero row: written only when a base is hit or a point collected;
     * a row per tank, then, for the k observers of the step, their status slots (rule
-      ``observe_status``) and one block each of their positions relative to every tank, base and
-      point: written every step, from one python list in one assignment.
+      ``observe_status``) and their positions relative to every tank, base and point (the rel_row
+      of every observer, then the rel_col): written every step, from one python list in one write.
 
     An observation's features are then one gather from the table, by an index array that depends
     only on the observers and their point orders (cached), and its image is a slice of the game's
@@ -227,13 +236,13 @@ class ObservationBuilder:
         self._observe_stall = scenario.rules.observe_stall
         self._observe_lines = scenario.rules.observe_lines
         # after the rows, for the k observers of a step (in the order observe() is given them): their
-        # status slots (STATUS_WIDTH numbers each), then one block each: the rel_row of every positioned
-        # row, then their rel_col
+        # status slots (STATUS_WIDTH numbers each), then the rel_row of every positioned row for each
+        # observer in turn, then their rel_col the same way
         self._tanks_start = self._tank_row * SLOT_WIDTH  # where each step's one write starts
         self._observers_start = (self._tank_row + self.n_tanks) * SLOT_WIDTH
         self._status_width = STATUS_WIDTH if self._observe_status else 0
-        self._block_size = 2 * len(self._positioned_rows)
-        self._table = np.zeros(self._observers_start + self.n_tanks * (self._status_width + self._block_size),
+        n_relative = 2 * len(self._positioned_rows)  # per observer
+        self._table = np.zeros(self._observers_start + self.n_tanks * (self._status_width + n_relative),
                                dtype=np.float32)
         self._slot_rows = np.stack([self._slot_rows_of(i) for i in range(self.n_tanks)])
         # the row and col feature of each tile, the float32 that the table holds, as python floats (the
@@ -250,7 +259,7 @@ class ObservationBuilder:
         self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
         self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
         self._point_tables: list[list[list[int]]] = []  # game.point_distance_table of each ordered point
-        self._fixed_key: tuple | None = None  # the base HPs and points that the table's rows hold
+        self._fixed_key: list | None = None  # the base HPs and points that the table's rows hold
         self._fixed_positions: tuple[list, list] = ([], [])  # the positions of the base and point rows
         # tanks, bases, points (not the zero row), then the layers
         self.state_size = (self.n_tanks + self._zero_row) * SLOT_WIDTH + N_LAYERS * scenario.height * scenario.width
@@ -281,21 +290,22 @@ class ObservationBuilder:
 
     def _feature_index(self, slot_rows: np.ndarray) -> np.ndarray:
         """The gather index (k, n_features) into the table of the k observers whose slots hold ``slot_rows``
-        (k, n_slots): each slot's row, with its rel_row and rel_col from the observer's block; the status
-        slot from the observer's status numbers."""
+        (k, n_slots): each slot's row, with its rel_row and rel_col from the observer's relative positions;
+        the status slot from the observer's status numbers."""
         k = len(slot_rows)
         index = slot_rows[:, :, None] * SLOT_WIDTH + np.arange(SLOT_WIDTH)  # (k, n_slots, SLOT_WIDTH)
         statuses = self._observers_start + self._status_width * np.arange(k)
-        blocks = self._observers_start + self._status_width * k + self._block_size * np.arange(k)
-        where = {row: n for n, row in enumerate(self._positioned_rows)}
         n_positioned = len(self._positioned_rows)
+        rel_rows = self._observers_start + self._status_width * k + n_positioned * np.arange(k)
+        rel_cols = rel_rows + n_positioned * k
+        where = {row: n for n, row in enumerate(self._positioned_rows)}
         zero = self._zero_row * SLOT_WIDTH
         for slot in range(self._n_slots - self._observe_status):
             rows = slot_rows[:, slot]
             present = rows != self._zero_row
             offsets = np.array([where.get(row, 0) for row in rows])
-            index[:, slot, 4] = np.where(present, blocks + offsets, zero)
-            index[:, slot, 5] = np.where(present, blocks + n_positioned + offsets, zero)
+            index[:, slot, 4] = np.where(present, rel_rows + offsets, zero)
+            index[:, slot, 5] = np.where(present, rel_cols + offsets, zero)
         if self._observe_status:  # the last slot: the observer's status numbers, then zeros
             index[:, -1, :] = zero
             index[:, -1, :STATUS_WIDTH] = statuses[:, None] + np.arange(STATUS_WIDTH)
@@ -304,7 +314,7 @@ class ObservationBuilder:
     def _fixed_positions_of(self, game: Game) -> tuple[list, list]:
         """The positions of the base and point rows (rows, cols; None for a destroyed base), with the base,
         point and zero rows written into the table when they changed (a base hit, a point collected)."""
-        key = (tuple(base.hp for base in game.bases), tuple(game.points))
+        key = [base.hp for base in game.bases] + game.points  # a list: cheaper to build than a tuple of tuples
         if key != self._fixed_key:
             self._fixed_key = key
             row_position, col_position = self._row_position, self._col_position
@@ -329,10 +339,11 @@ class ObservationBuilder:
         return self._fixed_positions
 
     def _fill_table(self, game: Game, indices: list[int]) -> None:
-        """Write the table's rows as ``game`` stands, and the blocks of the observers ``indices``."""
+        """Write the table's rows as ``game`` stands, and the status and relative positions of the observers
+        ``indices``."""
         row_position, col_position = self._row_position, self._col_position
         tanks = game.tanks
-        # one conversion from a flat python list is cheaper than a numpy operation per column
+        # one flat python list, packed into the table in one write: cheaper than a numpy operation per column
         values: list[float] = []
         rows: list[float | None] = []  # positions of the positioned rows, None where a unit is destroyed
         cols: list[float | None] = []
@@ -352,16 +363,17 @@ class ObservationBuilder:
         everyone_alive = None not in rows
         if self._observe_status:
             values += self._status_values(game, indices)
-        for i in indices:  # the observer's block (a destroyed observer: where it died)
-            own_row, own_col = row_position[tanks[i].row], col_position[tanks[i].col]
-            if everyone_alive:
-                values += [r - own_row for r in rows]
-                values += [c - own_col for c in cols]
-            else:  # a destroyed unit's slot is all zeros
-                values += [0.0 if r is None else r - own_row for r in rows]
-                values += [0.0 if c is None else c - own_col for c in cols]
-        start = self._tanks_start
-        self._table[start : start + len(values)] = values
+        # the observers' relative positions (a destroyed observer: from where it died), one comprehension
+        # for all of them: comprehensions cost more to start than per number
+        own_rows = [row_position[tanks[i].row] for i in indices]
+        own_cols = [col_position[tanks[i].col] for i in indices]
+        if everyone_alive:
+            values += [r - own for own in own_rows for r in rows]
+            values += [c - own for own in own_cols for c in cols]
+        else:  # a destroyed unit's slot is all zeros
+            values += [0.0 if r is None else r - own for own in own_rows for r in rows]
+            values += [0.0 if c is None else c - own for own in own_cols for c in cols]
+        _float32_packer(len(values)).pack_into(self._table, self._tanks_start * 4, *values)
 
     def observe(self, game: Game, indices: list[int]) -> np.ndarray:
         """Observations of tanks ``indices``: float32 (len(indices), layout.size), a fresh array."""
@@ -392,19 +404,18 @@ class ObservationBuilder:
     def _status_values(self, game: Game, indices: list[int]) -> list[float]:
         """The status slots (:data:`STATUS_NAMES`) of the observers ``indices``, one after the other, flat."""
         time_left = (game.max_steps - game.step_count) / game.max_steps
-        stalls = game.stalled_steps(indices) if self._observe_stall else None
-        lines = game.enemy_lines(indices) if self._observe_lines else None
+        if self._observe_stall:
+            stalls = [steps / STALL_STEPS for steps in game.stalled_steps(indices)]
+        else:
+            stalls = [0.0] * len(indices)
         values: list[float] = []
-        for j, sides in enumerate(game.blocked_sides(indices)):
+        for sides, stall in zip(game.blocked_sides(indices), stalls):
             values += sides
-            values += (time_left, 0.0 if stalls is None else stalls[j] / STALL_STEPS)
-            if lines is None or not lines[j]:  # mostly none
-                values += _NO_LINES
-            else:
-                bits = [0.0, 0.0, 0.0, 0.0]
-                for way in lines[j]:
-                    bits[way] = 1.0
-                values += bits
+            values += (time_left, stall, 0.0, 0.0, 0.0, 0.0)  # the enemy_line_* bits: set below, mostly none
+        if self._observe_lines:
+            for j, ways in enumerate(game.enemy_lines(indices)):
+                for way in ways:
+                    values[STATUS_WIDTH * j + _FIRST_LINE_BIT + way] = 1.0
         return values
 
     def mirror(self, observations: np.ndarray) -> np.ndarray:

@@ -259,6 +259,47 @@ def test_move_mask_and_masked_action(make_game):
     assert masked_move(0.9, 0.5, [1, 1, 1, 1]) == (0.9, 0.5)
 
 
+def _sides_from_the_map(game, row: int, col: int) -> list[int]:
+    """1 where the map blocks the way out of (row, col) (up, right, down, left), read from the terrain and the
+    bases themselves: the reference for the game's blocked sides and move masks."""
+    live_bases = {(base.row, base.col) for base in game.bases if base.alive}
+    terrain = game.terrain
+    sides = []
+    for dr, dc in ((-1, 0), (0, 1), (1, 0), (0, -1)):
+        r, c = row + dr, col + dc
+        on_map = 0 <= r < game.height and 0 <= c < game.width
+        sides.append(int(not on_map or terrain[r, c] != EMPTY or (r, c) in live_bases))
+    return sides
+
+
+def test_blocked_sides_and_move_masks_follow_the_map_as_bricks_and_bases_fall(make_game):
+    game = make_game(
+        """
+W.W..W.b
+.R.W..W.
+W..W.W.W
+.W..R.W.
+..W.W..W
+W.B.W.W.
+.W..W..r
+W..W.B.W
+"""
+    )
+    rng = np.random.default_rng(3)
+    bricks_at_start, changed = int((game.terrain == BRICK).sum()), False
+    for _ in range(150):
+        if game.over or game.truncated:
+            break
+        game.step(rng.uniform(-1, 1, (game.n_tanks, 3)).astype(np.float32))
+        live = [tank.index for tank in game.tanks if tank.alive]
+        expected = [_sides_from_the_map(game, game.tanks[i].row, game.tanks[i].col) for i in live]
+        assert [list(sides) for sides in game.blocked_sides(live)] == expected
+        assert (1 - game.move_masks(live)).tolist() == expected
+        assert [list(1 - game.move_mask(i)) for i in live] == expected
+        changed = changed or (game.terrain == BRICK).sum() < bricks_at_start
+    assert changed  # bricks fell during the test, so the tables were updated
+
+
 def test_observation_image_is_centred_and_off_map_is_stone(make_game):
     game = make_game("R.W..\n.....\n..S..\n.....\n....B")
     builder = ObservationBuilder(game.scenario)
