@@ -2,10 +2,12 @@
 
 Steps per second of ParallelEnv.step with observations built, random actions (drawn in
 advance, so the sampler is not timed), no rendering; resets are included. Every env is run
-in the same process, interleaved over several rounds, and reported as a ratio to mpe2
-(these machines are noisy, so only the ratios mean much).
+in the same process, interleaved over many short rounds, and reported as a ratio to mpe2
+(these machines are noisy, so only the ratios mean much). An env and the envs it is compared
+with are timed back to back in each round (in turn first), so that a ratio pairs samples taken
+under the same load.
 
-    python benchmark/tank_speed.py [--seconds 0.5] [--rounds 8] [--profile scoring|battle] [--rule-costs]
+    python benchmark/tank_speed.py [--seconds 0.15] [--rounds 24] [--profile scoring|battle] [--rule-costs]
 
 ``--reference DIR`` also times another version of the package in the same rounds (DIR is
 its ``tank/tank`` folder, e.g. from ``git archive <commit> tank/tank | tar -x -C /tmp/old``)
@@ -142,6 +144,22 @@ def steps_per_second(env, seconds: float, seed: int = 0) -> float:
             return steps / (time.perf_counter() - start)
 
 
+def timing_groups(names: list[str]) -> list[list[str]]:
+    """``names`` in groups that are timed back to back: each old env with the new envs compared to it, the
+    --rule-costs rows of one map together, every other env alone."""
+    groups: dict[str, list[str]] = {}
+    for name in names:
+        if name.startswith(OLD):
+            key = name[len(OLD):]
+        elif name.startswith(RULES_PREFIX):
+            _, task, options, _ = RULE_STEPS[int(name[len(RULES_PREFIX):])]
+            key = f"{RULES_PREFIX}{task} {options}"  # the rows of one map and env options differ in rules only
+        else:
+            key = SAME_GAME_AS.get(name, name)
+        groups.setdefault(key, []).append(name)
+    return list(groups.values())
+
+
 def median_ratio(values: list[float], references: list[float]) -> float:
     """Median over rounds of ``values[k] / references[k]``."""
     return statistics.median(v / r for v, r in zip(values, references))
@@ -149,8 +167,8 @@ def median_ratio(values: list[float], references: list[float]) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seconds", type=float, default=0.5, help="seconds per env per round")
-    parser.add_argument("--rounds", type=int, default=8, help="interleaved rounds (medians are reported)")
+    parser.add_argument("--seconds", type=float, default=0.15, help="seconds per env per round")
+    parser.add_argument("--rounds", type=int, default=24, help="interleaved rounds (medians are reported)")
     parser.add_argument("--profile", choices=["scoring", "battle"], help="also print a cProfile of this task")
     parser.add_argument("--reference", type=Path, metavar="DIR",
                         help="an older tank/tank folder to time beside the installed package")
@@ -161,9 +179,11 @@ def main() -> None:
     factories = make_envs(args.reference, args.rule_costs)
     envs = {name: make() for name, make in factories.items()}
     rates: dict[str, list[float]] = {name: [] for name in envs}
-    for _ in range(args.rounds):  # short interleaved rounds: load changes hit every env alike
-        for name, env in envs.items():
-            rates[name].append(steps_per_second(env, args.seconds))
+    groups = timing_groups(list(envs))
+    for round_number in range(args.rounds):  # short interleaved rounds: load changes hit every env alike
+        for group in groups:
+            for name in group if round_number % 2 == 0 else group[::-1]:
+                rates[name].append(steps_per_second(envs[name], args.seconds))
     old_column = f" {'x old':>8s}" if args.reference else ""
     print(f"{'environment':45s} {'steps/s':>10s} {'x mpe2':>8s}{old_column}   (median over {args.rounds} rounds; "
           "ratios per round)")
