@@ -169,7 +169,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=0.15, help="seconds per env per round")
     parser.add_argument("--rounds", type=int, default=24, help="interleaved rounds (medians are reported)")
-    parser.add_argument("--profile", choices=["scoring", "battle"], help="also print a cProfile of this task")
+    parser.add_argument("--profile", choices=["scoring", "battle"], help="also print a cProfile of this task's steps (at least 1 s of them)")
     parser.add_argument("--reference", type=Path, metavar="DIR",
                         help="an older tank/tank folder to time beside the installed package")
     parser.add_argument("--rule-costs", action="store_true",
@@ -207,9 +207,10 @@ def main() -> None:
             previous = micros
     if args.profile:
         name = "tank scoring (3 tanks)" if args.profile == "scoring" else "tank battle (3 v 3 easy bot)"
+        env = factories[name]()  # made before the profiler starts: loading the workbook is not a step
         profiler = cProfile.Profile()
         profiler.enable()
-        steps_per_second(factories[name](), args.seconds)
+        steps_per_second(env, max(args.seconds, 1.0))
         profiler.disable()
         pstats.Stats(profiler).sort_stats("tottime").print_stats(15)
 
