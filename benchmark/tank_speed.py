@@ -169,7 +169,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=0.15, help="seconds per env per round")
     parser.add_argument("--rounds", type=int, default=24, help="interleaved rounds (medians are reported)")
-    parser.add_argument("--profile", choices=["scoring", "battle"], help="also print a cProfile of this task's steps (at least 1 s of them)")
+    parser.add_argument("--profile", choices=["scoring", "battle"],
+                        help="also print a cProfile of this task's steps (at least 1 s of them)")
     parser.add_argument("--reference", type=Path, metavar="DIR",
                         help="an older tank/tank folder to time beside the installed package")
     parser.add_argument("--rule-costs", action="store_true",

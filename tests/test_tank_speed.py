@@ -15,7 +15,8 @@ def test_each_env_is_timed_beside_the_envs_it_is_compared_with():
     groups = tank_speed.timing_groups(names)
     assert sorted(name for group in groups for name in group) == sorted(names)  # each name once
     assert [tank_speed.REFERENCE] in groups
-    assert ["tank scoring (3 tanks)", "tank scoring, paper's rules", tank_speed.OLD + "tank scoring (3 tanks)"] in groups
+    scoring = ["tank scoring (3 tanks)", "tank scoring, paper's rules", tank_speed.OLD + "tank scoring (3 tanks)"]
+    assert scoring in groups
     rule_groups = [[int(name[len(tank_speed.RULES_PREFIX):]) for name in group] for group in groups
                    if group[0].startswith(tank_speed.RULES_PREFIX)]
     # the rows of one map and env options (each row switches one more rule off) are timed together
