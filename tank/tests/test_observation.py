@@ -13,7 +13,7 @@ import pytest
 from tank import battle_v0, scoring_v0
 from tank.env import shipped_scenario
 from tank.observation import IMAGE_CHANNELS, SLOT_WIDTH, WINDOW
-from tank.scenario import STALL_STEPS
+from tank.scenario import EMPTY, STALL_STEPS
 
 F32 = np.float32
 
@@ -40,6 +40,37 @@ def tank_slot(game, tank, own) -> np.ndarray:
                      tank.cooldown / tank.unit.fire_cooldown)
 
 
+STEPS = ((-1, 0), (0, 1), (1, 0), (0, -1))  # up, right, down, left: the status slot's order
+
+
+def blocked_sides(game, tank) -> list[float]:
+    """1 where the map edge, a wall or a live base is next to ``tank`` (up, right, down, left)."""
+    terrain = game.terrain
+    live_bases = {(base.row, base.col) for base in game.bases if base.alive}
+    sides = []
+    for dr, dc in STEPS:
+        r, c = tank.row + dr, tank.col + dc
+        on_map = 0 <= r < game.height and 0 <= c < game.width
+        sides.append(float(not on_map or terrain[r, c] != EMPTY or (r, c) in live_bases))
+    return sides
+
+
+def enemy_lines(game, tank) -> list[float]:
+    """1 in each direction in which, walking from ``tank`` over empty terrain until a wall or the map edge,
+    a live enemy tank or the live enemy base stands (tanks and bullets do not stop the walk)."""
+    terrain = game.terrain
+    enemies = {(t.row, t.col) for t in game.tanks if t.alive and t.team != tank.team}
+    enemies |= {(b.row, b.col) for b in game.bases if b.alive and b.team != tank.team}
+    bits = []
+    for dr, dc in STEPS:
+        r, c, seen = tank.row + dr, tank.col + dc, False
+        while 0 <= r < game.height and 0 <= c < game.width and terrain[r, c] == EMPTY:
+            seen = seen or (r, c) in enemies
+            r, c = r + dr, c + dc
+        bits.append(float(seen))
+    return bits
+
+
 def expected_observation(env, index) -> np.ndarray:
     """Tank ``index``'s observation rebuilt slot by slot."""
     game, layout, rules = env.game, env.observation_layout, env.scenario.rules
@@ -64,13 +95,12 @@ def expected_observation(env, index) -> np.ndarray:
             slots += [unit_slot(True, 0.0, *position(game, r, c), own) for r, c in nearest]
         elif kind == "status":
             status = np.zeros(SLOT_WIDTH, F32)
-            status[:4] = 1 - game.move_mask(index)
+            status[:4] = blocked_sides(game, me)
             status[4] = (game.max_steps - game.step_count) / game.max_steps
             if rules.observe_stall:
                 status[5] = (game.step_count - me.moved_at) / STALL_STEPS
             if rules.observe_lines:
-                for way in game.enemy_lines([index])[0]:
-                    status[6 + way] = 1.0
+                status[6:10] = enemy_lines(game, me)
             slots.append(status)
     features = np.concatenate(slots)
     image = game.views[me.team, :, me.row : me.row + WINDOW, me.col : me.col + WINDOW]
