@@ -373,7 +373,7 @@ class ObservationBuilder:
         else:  # a destroyed unit's slot is all zeros
             values += [0.0 if r is None else r - own for own in own_rows for r in rows]
             values += [0.0 if c is None else c - own for own in own_cols for c in cols]
-        _float32_packer(len(values)).pack_into(self._table, self._tanks_start * 4, *values)
+        _float32_packer(len(values)).pack_into(self._table, self._tanks_start * self._table.itemsize, *values)
 
     def observe(self, game: Game, indices: list[int]) -> np.ndarray:
         """Observations of tanks ``indices``: float32 (len(indices), layout.size), a fresh array."""
