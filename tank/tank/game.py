@@ -68,7 +68,7 @@ class Tank:
         self.alive = True
         self.cooldown = 0  # steps until it may fire again (0 = ready)
         self.move_wait = 0  # steps until it may move again (0 = may move)
-        self.moved_at = 0  # the game's step count when it last changed tile (its start counts as one)
+        self.moved_at = 0  # the game's step count when it last changed tile (its start counts as one; observe_stall)
 
     def __repr__(self):
         return f"Tank({self.agent} at {self.row},{self.col} facing {self.facing} hp {self.hp})"
@@ -165,7 +165,9 @@ class Game:
         self.tank_at = [row[:] for row in tank_at]
         self.views = self._view_upkeep.reset()
         self._mask_table = mask_table.copy()
-        self._blocked_sides = list(sides_table)
+        # per tile (row * width + col): 1 where a wall, base or the map edge blocks the way up, right, down,
+        # left (read-only outside Game; the observations' status slot reads it)
+        self.blocked_sides_by_tile = list(sides_table)
 
         self.tanks: list[Tank] = []
         for team in (0, 1):
@@ -250,12 +252,6 @@ class Game:
         width, tanks = self.width, self.tanks
         return self._mask_table.take([tanks[i].row * width + tanks[i].col for i in indices], axis=0)
 
-    def stalled_steps(self, indices: list[int]) -> list[int]:
-        """For each tank of ``indices``, the steps since it last changed tile (0 right after a move or the
-        reset): rule ``observe_stall``'s count."""
-        tanks, now = self.tanks, self.step_count
-        return [now - tanks[i].moved_at for i in indices]
-
     def clear_line(self, tank: Tank, row: int, col: int) -> int | None:
         """The direction from ``tank`` to tile (row, col) when that tile is in the tank's row or column with
         only empty terrain between (a shot that way reaches it unless a unit or bullet is in the way), else
@@ -295,12 +291,12 @@ class Game:
     def blocked_sides(self, indices: list[int]) -> list[tuple[int, int, int, int]]:
         """For each tank of ``indices``, 1 where a wall, base or the map edge blocks its way (up, right, down,
         left), 0 where it is free: one minus :meth:`move_mask`, as python tuples."""
-        tanks, width, sides = self.tanks, self.width, self._blocked_sides
+        tanks, width, sides = self.tanks, self.width, self.blocked_sides_by_tile
         return [sides[tanks[i].row * width + tanks[i].col] for i in indices]
 
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
-        up, right, down, left = self._blocked_sides[tank.row * self.width + tank.col]
+        up, right, down, left = self.blocked_sides_by_tile[tank.row * self.width + tank.col]
         return 1 - up, 1 - right, 1 - down, 1 - left
 
     def _nearest_point_distance(self, tank: Tank) -> int:
@@ -339,7 +335,7 @@ class Game:
                 self._update_mask(nr, nc)
 
     def _update_mask(self, r: int, c: int) -> None:
-        sides = self._blocked_sides[r * self.width + c] = _blocked_sides_at(self.blocked, r, c)
+        sides = self.blocked_sides_by_tile[r * self.width + c] = _blocked_sides_at(self.blocked, r, c)
         self._mask_table[r * self.width + c] = [1 - side for side in sides]
 
     # ------------------------------------------------------------------ step

@@ -361,12 +361,13 @@ class ObservationBuilder:
         rows += fixed_rows
         cols += fixed_cols
         everyone_alive = None not in rows
-        if self._observe_status:
-            values += self._status_values(game, indices)
+        if self._observe_status:  # the observers' status slots, and their own positions, in one pass
+            own_rows, own_cols = self._add_status_values(game, indices, values)
+        else:
+            own_rows = [row_position[tanks[i].row] for i in indices]
+            own_cols = [col_position[tanks[i].col] for i in indices]
         # the observers' relative positions (a destroyed observer: from where it died), one comprehension
         # for all of them: comprehensions cost more to start than per number
-        own_rows = [row_position[tanks[i].row] for i in indices]
-        own_cols = [col_position[tanks[i].col] for i in indices]
         if everyone_alive:
             values += [r - own for own in own_rows for r in rows]
             values += [c - own for own in own_cols for c in cols]
@@ -401,22 +402,29 @@ class ObservationBuilder:
             images[j] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
         return out
 
-    def _status_values(self, game: Game, indices: list[int]) -> list[float]:
-        """The status slots (:data:`STATUS_NAMES`) of the observers ``indices``, one after the other, flat."""
+    def _add_status_values(self, game: Game, indices: list[int], values: list[float]) -> tuple[list, list]:
+        """Append the status slots (:data:`STATUS_NAMES`) of the observers ``indices`` to ``values``, one after
+        the other, and return the observers' own positions (rows, cols): one pass over them (a pass costs
+        more to start than each observer in it)."""
         time_left = (game.max_steps - game.step_count) / game.max_steps
-        if self._observe_stall:
-            stalls = [steps / STALL_STEPS for steps in game.stalled_steps(indices)]
-        else:
-            stalls = [0.0] * len(indices)
-        values: list[float] = []
-        for sides, stall in zip(game.blocked_sides(indices), stalls):
-            values += sides
-            values += (time_left, stall, 0.0, 0.0, 0.0, 0.0)  # the enemy_line_* bits: set below, mostly none
+        row_position, col_position, tanks = self._row_position, self._col_position, game.tanks
+        sides_by_tile, width, now = game.blocked_sides_by_tile, game.width, game.step_count
+        observe_stall = self._observe_stall
+        start = len(values)
+        own_rows, own_cols = [], []
+        for i in indices:
+            tank = tanks[i]
+            own_rows.append(row_position[tank.row])
+            own_cols.append(col_position[tank.col])
+            values += sides_by_tile[tank.row * width + tank.col]
+            # rule observe_stall: the steps since the tank last changed tile, in STALL_STEPS; the enemy_line_*
+            # bits: set below where there are any (mostly none)
+            values += (time_left, (now - tank.moved_at) / STALL_STEPS if observe_stall else 0.0, 0.0, 0.0, 0.0, 0.0)
         if self._observe_lines:
             for j, ways in enumerate(game.enemy_lines(indices)):
                 for way in ways:
-                    values[STATUS_WIDTH * j + _FIRST_LINE_BIT + way] = 1.0
-        return values
+                    values[start + STATUS_WIDTH * j + _FIRST_LINE_BIT + way] = 1.0
+        return own_rows, own_cols
 
     def mirror(self, observations: np.ndarray) -> np.ndarray:
         """``observations`` (k, layout.size) as a tank would see the map upside down (rows reversed), in
