@@ -285,8 +285,9 @@ class TankEnv(ParallelEnv):
             commands = self._commands
             for i, action in zip(rows, agent_actions):
                 commands[i] = action
-        for i in self._mirrored_tanks.intersection(rows):  # up in a mirrored view is down on the map
-            commands[i][1] = -commands[i][1]
+        if self._mirrored_tanks:  # up in a mirrored view is down on the map
+            for i in self._mirrored_tanks.intersection(rows):
+                commands[i][1] = -commands[i][1]
         if self.apply_action_mask:
             for i in rows:
                 move_x, move_y, shoot = commands[i]
