@@ -64,23 +64,35 @@ def tank_envs(package, scenarios: Path | None = None) -> dict:
     return envs
 
 
-# (name, workbook, env arguments, rules switched off so far): each row switches one more rule off
-RULE_STEPS = [
-    ("scoring.xlsx", "scoring", {}, {}),
-    ("  without observe_stall", "scoring", {}, {"observe_stall": False}),
-    ("  and without the status slot", "scoring", {}, {"observe_stall": False, "observe_status": False}),
-    ("battle.xlsx, easy bot", "battle", {}, {}),
-    ("  without observe_lines", "battle", {}, {"observe_lines": False}),
-    ("  and without the status slot", "battle", {}, {"observe_lines": False, "observe_status": False}),
-    ("  and without reward_base_distance", "battle", {},
-     {"observe_lines": False, "observe_status": False, "reward_base_distance": 0.0}),
-    ("battle.xlsx, both teams agents", "battle", {"controlled_teams": ("red", "blue")}, {}),
-    ("  without observe_lines", "battle", {"controlled_teams": ("red", "blue")}, {"observe_lines": False}),
-    ("  and without the status slot", "battle", {"controlled_teams": ("red", "blue")},
-     {"observe_lines": False, "observe_status": False}),
-    ("  and without reward_base_distance", "battle", {"controlled_teams": ("red", "blue")},
-     {"observe_lines": False, "observe_status": False, "reward_base_distance": 0.0}),
+# per map: (its row's name, workbook, env arguments, then one row per rule switched off, cumulatively:
+# (row name, rule, value))
+RULE_MAPS = [
+    ("scoring.xlsx", "scoring", {}, [("without observe_stall", "observe_stall", False),
+                                     ("and without the status slot", "observe_status", False)]),
+    ("battle.xlsx, easy bot", "battle", {}, [("without observe_lines", "observe_lines", False),
+                                             ("and without the status slot", "observe_status", False),
+                                             ("and without reward_base_distance", "reward_base_distance", 0.0)]),
+    ("battle.xlsx, both teams agents", "battle", {"controlled_teams": ("red", "blue")},
+     [("without observe_lines", "observe_lines", False),
+      ("and without the status slot", "observe_status", False),
+      ("and without reward_base_distance", "reward_base_distance", 0.0)]),
 ]
+
+
+def rule_steps() -> list[tuple[str, str, dict, dict]]:
+    """The --rule-costs rows: (name, workbook, env arguments, rules switched off so far), each row of a map
+    switching one more rule off."""
+    steps = []
+    for title, task, options, switches in RULE_MAPS:
+        off: dict = {}
+        steps.append((title, task, options, dict(off)))
+        for name, rule, value in switches:
+            off[rule] = value
+            steps.append((f"  {name}", task, options, dict(off)))
+    return steps
+
+
+RULE_STEPS = rule_steps()
 RULES_PREFIX = "rules: "  # name prefix of the --rule-costs envs
 
 

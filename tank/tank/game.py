@@ -288,12 +288,6 @@ class Game:
             lines.append(ways)
         return lines
 
-    def blocked_sides(self, indices: list[int]) -> list[tuple[int, int, int, int]]:
-        """For each tank of ``indices``, 1 where a wall, base or the map edge blocks its way (up, right, down,
-        left), 0 where it is free: one minus :meth:`move_mask`, as python tuples."""
-        tanks, width, sides = self.tanks, self.width, self.blocked_sides_by_tile
-        return [sides[tanks[i].row * width + tanks[i].col] for i in indices]
-
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
         up, right, down, left = self.blocked_sides_by_tile[tank.row * self.width + tank.col]

@@ -293,7 +293,8 @@ W..W.B.W
         game.step(rng.uniform(-1, 1, (game.n_tanks, 3)).astype(np.float32))
         live = [tank.index for tank in game.tanks if tank.alive]
         expected = [_sides_from_the_map(game, game.tanks[i].row, game.tanks[i].col) for i in live]
-        assert [list(sides) for sides in game.blocked_sides(live)] == expected
+        tiles = [game.tanks[i].row * game.width + game.tanks[i].col for i in live]
+        assert [list(game.blocked_sides_by_tile[tile]) for tile in tiles] == expected  # what the status slot reads
         assert (1 - game.move_masks(live)).tolist() == expected
         assert [list(1 - game.move_mask(i)) for i in live] == expected
         changed = changed or (game.terrain == BRICK).sum() < bricks_at_start
