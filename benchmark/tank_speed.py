@@ -213,9 +213,9 @@ def main() -> None:
         print(f"\n{'rules switched off, one more each row':45s} {'us/step':>10s} {'saves':>8s}   (medians over "
               f"{args.rounds} rounds)")
         previous = None
-        for row, (name, *_) in enumerate(RULE_STEPS):
+        for row, (name, _, _, off) in enumerate(RULE_STEPS):
             micros = 1e6 / statistics.median(rates[f"{RULES_PREFIX}{row}"])
-            saved = "" if name[0] != " " else f"{previous - micros:8.1f}"
+            saved = f"{previous - micros:8.1f}" if off else ""  # a map's first row: all its rules on
             print(f"{name:45s} {micros:10.1f} {saved}")
             previous = micros
     if args.profile:
