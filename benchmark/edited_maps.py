@@ -23,7 +23,7 @@ from pathlib import Path
 import openpyxl
 
 from tank.env import shipped_scenario
-from tank.scenario import load_scenario
+from tank.workbook import load_scenario
 from tank.scenario_cli import summary
 
 WALL_ROW, WALL_GAPS = 10, (4, 15)

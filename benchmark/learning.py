@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from cleanrl_marl import plots, runner
+from cleanrl_marl.run_statistics import mean_ci
 from cleanrl_marl.summaries import RunSummary, read_summary
 from cleanrl_marl.envs import make_env
 
@@ -58,7 +59,7 @@ def table(summaries: list[RunSummary], tasks: list[str], floors: dict[str, float
         lines.append(f"| {task} | random policy | {floors[task]:.2f} | - | - |")
         task_runs = [s for s in summaries if s.field("env") == task]
         for label, runs in plots.group(task_runs, ["algorithm"]).items():
-            mean, half = plots.mean_ci([plots.final_value(r, FIGURE.final_key, FIGURE.episodes) for r in runs])
+            mean, half = mean_ci([plots.final_value(r, FIGURE.final_key, FIGURE.episodes) for r in runs])
             wall = np.mean([float(r.field("wall_seconds")) for r in runs])
             sps = np.mean([r.curve("charts/SPS").values[-1] for r in runs])
             lines.append(f"| {task} | {label} | {mean:.2f} +- {half:.2f} | {wall:.0f} | {sps:.0f} |")

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import torch
 
-from cleanrl_marl.evaluation import load_checkpoint
+from cleanrl_marl.checkpoints import load_checkpoint
 
 SHIPPED_MAPS = {"tank_scoring": "scoring.xlsx", "tank_battle": "battle.xlsx"}
 
@@ -25,7 +25,7 @@ SHIPPED_MAPS = {"tank_scoring": "scoring.xlsx", "tank_battle": "battle.xlsx"}
 def same_game(trained_on: str, env_id: str) -> bool:
     """Whether the workbook ``trained_on`` holds the map, units and rules of ``env_id``'s shipped map."""
     from tank.env import shipped_scenario
-    from tank.scenario import load_scenario
+    from tank.workbook import load_scenario
 
     a, b = load_scenario(trained_on), load_scenario(shipped_scenario(SHIPPED_MAPS[env_id]))
     return ((a.terrain == b.terrain).all() and a.spawns == b.spawns and a.bases == b.bases

@@ -21,11 +21,12 @@ from collections import defaultdict
 import numpy as np
 import torch
 
-from cleanrl_marl.envs import make_env
-from cleanrl_marl.evaluation import INFERENCE_THREADS, load_checkpoint, outcome_rates, rollout
+from cleanrl_marl.checkpoints import load_checkpoint
+from cleanrl_marl.evaluation import INFERENCE_THREADS, make_eval_env, outcome_rates, rollout
 from cleanrl_marl.opponents import BOT_OPPONENTS
 from tank.env import shipped_scenario
-from tank.scenario import load_scenario
+from tank.tasks import TASKS
+from tank.workbook import load_scenario
 
 
 def main() -> None:
@@ -39,12 +40,11 @@ def main() -> None:
     torch.set_num_threads(INFERENCE_THREADS)
     for path in args.checkpoints:
         checkpoint = load_checkpoint(path)
-        action_mask = checkpoint.args.get("action_mask", True)
         for jitter in args.jitter:
-            trained_on = checkpoint.args.get("scenario") or shipped_scenario("battle.xlsx")
+            trained_on = checkpoint.training_scenario() or shipped_scenario(TASKS["battle"].scenario)
             scenario = load_scenario(trained_on).replace_rules(spawn_jitter=jitter)
             for bot in args.bots:
-                envs = make_env("tank_battle", args.episodes, scenario=scenario, opponent=bot, action_mask=action_mask)
+                envs = make_eval_env(checkpoint, args.episodes, scenario=scenario, opponent=bot)  # its mask as trained
                 episodes = rollout(checkpoint.policy(), envs, seed=args.seed)
                 envs.close()
                 rates = outcome_rates(episodes.outcomes)

@@ -43,10 +43,11 @@ import numpy as np
 import torch
 
 from cleanrl_marl.buffers import ReplayBuffer
-from cleanrl_marl.evaluation import INFERENCE_THREADS, load_checkpoint, make_eval_env
+from cleanrl_marl.checkpoints import load_checkpoint
+from cleanrl_marl.evaluation import INFERENCE_THREADS, make_eval_env
 from tank import scoring_v0
 from tank.game import COL_STEP, ROW_STEP, action_direction
-from tank.observation import IMAGE_CHANNELS, WINDOW
+from tank.views import IMAGE_CHANNELS, WINDOW
 
 DIRECTIONS = torch.tensor([[0.0, 1.0], [1.0, 0.0], [0.0, -1.0], [-1.0, 0.0]])  # up, right, down, left
 

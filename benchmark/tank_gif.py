@@ -13,7 +13,8 @@ import argparse
 
 import torch
 
-from cleanrl_marl.evaluation import INFERENCE_THREADS, load_checkpoint, make_eval_env, rollout, save_video
+from cleanrl_marl.checkpoints import load_checkpoint
+from cleanrl_marl.evaluation import INFERENCE_THREADS, make_eval_env, rollout, save_video
 
 
 def main() -> None:

@@ -26,7 +26,8 @@ import numpy as np
 
 from tank import scoring_v0
 from tank.controllers import random_policy
-from tank.observation import IMAGE_CHANNELS, SLOT_WIDTH, WINDOW
+from tank.observation import SLOT_WIDTH
+from tank.views import IMAGE_CHANNELS, WINDOW
 
 CENTRE = WINDOW // 2
 # per direction (up, right, down, left): the joystick action and the image tile next to the tank

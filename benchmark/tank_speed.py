@@ -100,7 +100,7 @@ def rule_cost_envs() -> dict:
     """The --rule-costs envs: the shipped scoring and battle maps with rules switched off (RULE_STEPS)."""
     import tank
     from tank.env import shipped_scenario
-    from tank.scenario import load_scenario
+    from tank.workbook import load_scenario
 
     envs = {}
     for row, (_, task, kwargs, off) in enumerate(RULE_STEPS):

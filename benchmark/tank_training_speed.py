@@ -32,6 +32,7 @@ import copy
 import dataclasses
 import importlib
 import importlib.util
+import inspect
 import os
 import pstats
 import subprocess
@@ -44,7 +45,7 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from cleanrl_marl.buffers import slices_of
+from cleanrl_marl.buffers import keep_freed_memory, slices_of
 from cleanrl_marl.envs import TANK_TRAIN_DEFAULTS, make_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,13 +109,19 @@ def filled_buffer(script, envs, tank: bool, size: int = 30_000):
     return buffer
 
 
+def update(script, batch, nets, slices, args, index: int):
+    """One of the script's updates; ``index`` counts them, for a policy delay (MADDPG's update has none)."""
+    counted = "update_index" in inspect.signature(script.update).parameters
+    return script.update(batch, nets, *slices, args, *((index,) if counted else ()))
+
+
 def update_gflop(script, args, nets, batch, slices) -> float:
     """GFLOP of one update, averaged over a critics-only and a critics + actors update (policy delay 2)."""
     total = 0.0
     for index in (0, 1):
         counter = FlopCounterMode(display=False)
         with counter:
-            script.update(batch, nets, *slices, args, index)
+            update(script, batch, nets, slices, args, index)
         total += counter.get_total_flops() / 1e9
     return total / 2
 
@@ -154,14 +161,14 @@ def time_updates(repeats: int, threads_options=(2,), reference: Path | None = No
             torch.set_num_threads(threads)
             times.setdefault(("matmul", threads), []).append(matmul_seconds())
             for key, (script, args, nets, slices, batch) in learners.items():
-                script.update(batch, nets, *slices, args, 0)  # warm
+                update(script, batch, nets, slices, args, 0)  # warm
                 start = time.perf_counter()
                 for k in range(10):
-                    script.update(batch, nets, *slices, args, k)
+                    update(script, batch, nets, slices, args, k)
                 times.setdefault((*key, threads), []).append((time.perf_counter() - start) / 10)
                 start = time.perf_counter()
                 for k in range(10):  # as in a run: a new batch from the buffer for every update
-                    script.update(buffers[key[0]].sample(batch_size, rng), nets, *slices, args, k)
+                    update(script, buffers[key[0]].sample(batch_size, rng), nets, slices, args, k)
                 times.setdefault((*key, threads, "sampled"), []).append((time.perf_counter() - start) / 10)
     load = os.getloadavg()
     print(f"\n## One update of all {envs.num_agents} agents' actors and critics, batch {batch_size}, {env_id}\n")
@@ -216,14 +223,14 @@ def profile_update(script_name: str = "matd3", reference: Path | None = None, up
     args, nets = build_learner(script, envs)
     slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
     for k in range(2):
-        script.update(batch, nets, *slices, args, k)
+        update(script, batch, nets, slices, args, k)
     start = time.perf_counter()
     for k in range(updates):
-        script.update(batch, nets, *slices, args, k)
+        update(script, batch, nets, slices, args, k)
     wall = (time.perf_counter() - start) / updates
     with profile(activities=[ProfilerActivity.CPU]) as profiler:
         for k in range(updates):
-            script.update(batch, nets, *slices, args, k)
+            update(script, batch, nets, slices, args, k)
     events = profiler.key_averages()
     groups = {name: 0.0 for name, _ in OP_GROUPS}
     optimizer = sum(e.cpu_time_total for e in events if e.key.startswith("Optimizer.")) / updates / 1e3
@@ -292,6 +299,7 @@ def main() -> None:
                         help="only the profiler's split of a MATD3 update by op (and the reference's), at --threads")
     parser.add_argument("--profile", action="store_true", help="also profile a 20,000-step MATD3 run")
     args = parser.parse_args()
+    keep_freed_memory()  # as a training run does at its start: the updates' memory stays in the process
     if args.ops:
         torch.set_num_threads(args.threads[0])
         for reference in ([args.reference] if args.reference else []) + [None]:

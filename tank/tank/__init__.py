@@ -6,8 +6,11 @@
 """
 
 from . import battle_v0, scoring_v0
-from .observation import FEATURE_NAMES, IMAGE_CHANNELS, SLOT_WIDTH, STATUS_NAMES, ObservationLayout
-from .scenario import Scenario, ScenarioError, load_scenario
+from .observation import FEATURE_NAMES, SLOT_WIDTH, STATUS_NAMES, ObservationLayout
+from .rules import ScenarioError
+from .scenario import Scenario
+from .views import IMAGE_CHANNELS
+from .workbook import load_scenario
 
 __all__ = [
     "FEATURE_NAMES",

@@ -6,5 +6,6 @@ driven by the built-in scripted bot (``bot_difficulty="easy"`` or ``"hard"``); p
 """
 
 from .env import make_task
+from .tasks import TASKS
 
-parallel_env, raw_env, env = make_task("tank_battle_v0", "battle.xlsx", __name__, controlled_teams=("red",))
+parallel_env, raw_env, env = make_task(TASKS["battle"])

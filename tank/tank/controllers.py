@@ -1,22 +1,27 @@
 """Who drives a tank: a scripted bot or any policy callable (the keyboard player: tank.keyboard).
 
-`run_episode` in tank.play takes ``controllers: dict[agent, Controller]``. A Controller
+`run_episode` in tank.episode takes ``controllers: dict[agent, Controller]``. A Controller
 sees the agent's name, its observation and the live game, and returns the float32
 action [move_x, move_y, shoot]. A `Policy` is the simpler learned-agent form, a
 callable from the observation alone; `PolicyController` wraps it.
 
 Trained cleanrl-marl agents plug in here: a *policy factory* ``factory(agent,
 observation_space, action_space) -> Policy`` named on the command line as
-``--red-policy package.module:factory`` (see `load_policy_factory`).
+``--red-policy package.module:factory`` (see `load_policy_factory`). A factory that cannot be
+called so, one that returns no callable, and a policy whose action the env would refuse raise
+`PolicyError` naming the policy and the agent.
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+
+from .env import TankEnv
 
 
 @runtime_checkable
@@ -36,24 +41,35 @@ class Controller(Protocol):
 PolicyFactory = Callable[[str, Any, Any], Policy]
 
 
-def _checked_action(action: Any, who: str) -> np.ndarray:
-    action = np.asarray(action, dtype=np.float32).reshape(-1)
-    if action.shape != (3,):
-        raise ValueError(f"{who} returned an action of shape {action.shape}, expected (3,) [move_x, move_y, shoot]")
-    if not np.all(np.isfinite(action)):
-        raise ValueError(f"{who} returned a non-finite action {action.tolist()}")
-    return action
+class PolicyError(ValueError):
+    """A policy factory or a policy that does not keep its contract; the message names it and the agent."""
+
+
+def _checked_action(action: Any, agent: str, who: str) -> np.ndarray:
+    """``action`` as the float32 (3,) array the env takes (a batch of one, (1, 3), is flattened),
+    or PolicyError naming ``who``, ``agent`` and what is wrong (the env's own check of an action)."""
+    try:
+        flat = np.asarray(action).reshape(-1) if np.ndim(action) > 1 else action
+    except Exception:  # what numpy cannot read, the env's check below names
+        flat = action
+    try:
+        return TankEnv.check_action(agent, flat)
+    except ValueError as error:
+        raise PolicyError(f"{who} for {agent!r} returned a bad action: {error}") from None
 
 
 class PolicyController:
     """Drives an agent with a `Policy` callable on its observation."""
 
     def __init__(self, policy: Policy, name: str = "policy") -> None:
+        if not callable(policy):
+            raise PolicyError(f"{name}: the policy is a {type(policy).__name__}, not a callable "
+                              f"policy(observation) -> action")
         self.policy = policy
         self.name = name
 
     def act(self, agent: str, observation: np.ndarray, game: Any) -> np.ndarray:
-        return _checked_action(self.policy(observation), f"{self.name} for {agent!r}")
+        return _checked_action(self.policy(observation), agent, self.name)
 
 
 class BotController:
@@ -67,7 +83,7 @@ class BotController:
         self.name = f"bot:{difficulty}"
 
     def act(self, agent: str, observation: np.ndarray, game: Any) -> np.ndarray:
-        return _checked_action(self.bot.act(game, tank_index(game, agent)), f"{self.name} for {agent!r}")
+        return _checked_action(self.bot.act(game, tank_index(game, agent)), agent, self.name)
 
 
 class IdleController:
@@ -108,18 +124,54 @@ def tank_index(game: Any, agent: str) -> int:
 
 
 def load_policy_factory(spec: str) -> PolicyFactory:
-    """Import ``"package.module:function"``, a factory(agent, observation_space, action_space) -> Policy."""
+    """Import ``"package.module:function"``, a factory(agent, observation_space, action_space) -> Policy;
+    PolicyError naming ``spec`` when it cannot (a bad spec, a module that does not import, no
+    such function, one that does not take those three arguments)."""
+    if not isinstance(spec, str):
+        raise PolicyError(f"policy {spec!r}: expected the text 'package.module:function', got {type(spec).__name__}")
     module_name, sep, attribute = spec.partition(":")
-    if not sep or not module_name or not attribute:
-        raise ValueError(f"policy {spec!r}: expected 'package.module:function'")
+    if not sep or not module_name.strip() or not attribute.strip():
+        raise PolicyError(f"policy {spec!r}: expected 'package.module:function'")
     try:
         module = importlib.import_module(module_name)
     except ImportError as error:
-        raise ValueError(f"policy {spec!r}: cannot import module {module_name!r} ({error})") from error
-    factory = getattr(module, attribute, None)
-    if not callable(factory):
-        raise ValueError(f"policy {spec!r}: module {module_name!r} has no callable {attribute!r}")
+        raise PolicyError(f"policy {spec!r}: cannot import module {module_name!r} ({error})") from error
+    except Exception as error:  # the module itself fails: a syntax error, an exception at import
+        raise PolicyError(f"policy {spec!r}: importing module {module_name!r} failed "
+                          f"({type(error).__name__}: {error})") from error
+    if not hasattr(module, attribute):
+        raise PolicyError(f"policy {spec!r}: module {module_name!r} has no {attribute!r}")
+    factory = getattr(module, attribute)
+    check_policy_factory(factory, f"policy {spec!r}")
     return factory
+
+
+def check_policy_factory(factory: Any, name: str) -> None:
+    """PolicyError naming ``name`` unless ``factory`` can be called as
+    factory(agent, observation_space, action_space)."""
+    if not callable(factory):
+        raise PolicyError(f"{name}: {type(factory).__name__} {factory!r:.60} is not callable; a policy factory is "
+                          f"factory(agent, observation_space, action_space) -> policy")
+    try:
+        signature = inspect.signature(factory)
+    except (TypeError, ValueError):  # some builtins have none: the call will tell
+        return
+    try:
+        signature.bind("agent", None, None)
+    except TypeError as error:
+        raise PolicyError(f"{name}: the factory cannot be called as factory(agent, observation_space, "
+                          f"action_space) ({error})") from None
+
+
+def make_policy(factory: PolicyFactory, name: str, agent: str, observation_space: Any, action_space: Any) -> Policy:
+    """``factory(agent, observation_space, action_space)``, checked: PolicyError naming the policy
+    ``name`` and ``agent`` when the factory cannot be called so or returns no callable policy."""
+    check_policy_factory(factory, name)
+    policy = factory(agent, observation_space, action_space)
+    if not callable(policy):
+        raise PolicyError(f"{name}: the factory returned a {type(policy).__name__} for {agent!r}, not a callable "
+                          f"policy(observation) -> action")
+    return policy
 
 
 def random_policy(agent: str, observation_space: Any, action_space: Any) -> Policy:

@@ -17,10 +17,12 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from .bots import DIFFICULTIES, ScriptedBot
+from .bots import DEFAULT_DIFFICULTY, DIFFICULTIES, ScriptedBot
 from .game import Game, checked_seed, masked_move
-from .observation import ObservationBuilder
-from .scenario import TEAM_NAMES, Scenario, load_scenario
+from .observation import ObservationBuilder, observation_bounds
+from .scenario import TEAM_NAMES, Scenario
+from .tasks import Task
+from .workbook import load_scenario
 
 ACTION_SHAPE = (3,)
 
@@ -52,7 +54,8 @@ class TankEnv(ParallelEnv):
         scenario: path of a scenario workbook, or a loaded :class:`Scenario`.
         controlled_teams: team names whose tanks are agents; the other team's tanks are
             driven by the built-in :class:`ScriptedBot`.
-        bot_difficulty: ``"easy"`` or ``"hard"``, for the bot-driven tanks.
+        bot_difficulty: the scripted bot of the bot-driven tanks, one of ``tank.bots.DIFFICULTIES``
+            (``"easy"``, ``"hard"``, ``"rush"``, ``"defend"``).
         apply_action_mask: True to zero the move component that points into a wall, base or
             the map edge before the game sees the action (the paper's action mask).
         mirror_blue: True to show blue agents the map upside down (``ObservationBuilder.mirror``: their
@@ -78,7 +81,7 @@ class TankEnv(ParallelEnv):
         scenario: str | Path | Scenario,
         *,
         controlled_teams: tuple[str, ...] | list[str] | str = ("red",),
-        bot_difficulty: str = "easy",
+        bot_difficulty: str = DEFAULT_DIFFICULTY,
         apply_action_mask: bool = False,
         mirror_blue: bool = False,
         max_cycles: int | None = None,
@@ -124,7 +127,7 @@ class TankEnv(ParallelEnv):
         self.possible_agents = list(self._index)
         self._bot_tanks = [i for i in range(len(tanks)) if i not in controlled]
         self._mirrored_tanks = frozenset(i for i in controlled if mirror_blue and tanks[i][1] == 1)
-        self._observation_space = spaces.Box(-1.0, 1.0, (self.observation_layout.size,), np.float32)
+        self._observation_space = spaces.Box(*observation_bounds(scenario), dtype=np.float32)
         self._action_space = MoveMaskedBox(-1.0, 1.0, ACTION_SHAPE, np.float32)
         self.state_space = spaces.Box(-1.0, 1.0, (self._observations.state_size,), np.float32)
         self._commands = [[0.0, 0.0, 0.0] for _ in range(self.game.n_tanks)]  # rows of dead tanks are ignored
@@ -401,19 +404,23 @@ def shipped_scenario(file_name: str) -> Path:
     return Path(str(resources.files("tank") / "scenarios" / file_name))
 
 
-def make_task(task_name: str, scenario_file: str, module: str, **defaults: Any):
+def make_task(task: Task):
     """The PettingZoo factories of a task module: ``(parallel_env, raw_env, env)``.
 
-    ``parallel_env(**kwargs)`` builds a :class:`TankEnv` on the shipped ``scenario_file``
-    (or ``scenario=`` a path) with ``defaults`` for unset options; ``raw_env`` is its AEC
-    form and ``env`` the AEC form with PettingZoo's order-enforcing wrapper. ``module`` is
-    the task module's ``__name__``, where pickle finds ``raw_env``.
+    ``parallel_env(**kwargs)`` builds a :class:`TankEnv` on the task's shipped scenario
+    (or ``scenario=`` a path) with the task's agents and default opponent for unset options;
+    ``raw_env`` is its AEC form and ``env`` the AEC form with PettingZoo's order-enforcing
+    wrapper. ``raw_env`` claims the task's module, where pickle finds it.
     """
+    defaults: dict[str, Any] = {"controlled_teams": task.controlled_teams}
+    if task.default_opponent is not None:
+        defaults["bot_difficulty"] = task.default_opponent
+    task_name = task.env_name
 
     def parallel_env(scenario: str | Path | Scenario | None = None, **kwargs: Any) -> TankEnv:
         options = {**defaults, **kwargs}
         if scenario is None:
-            scenario = shipped_scenario(scenario_file)
+            scenario = shipped_scenario(task.scenario)
         return TankEnv(scenario, task_name=task_name, **options)
 
     class raw_env(parallel_to_aec_wrapper):  # noqa: N801 (PettingZoo's name)
@@ -436,5 +443,5 @@ def make_task(task_name: str, scenario_file: str, module: str, **defaults: Any):
     parallel_env.__doc__ = f"The {task_name} task as a PettingZoo ParallelEnv; options: see TankEnv."
     env.__doc__ = f"The {task_name} task as a PettingZoo AEC env; options: see TankEnv."
     raw_env.__name__ = raw_env.__qualname__ = "raw_env"
-    raw_env.__module__ = module
+    raw_env.__module__ = task.module
     return parallel_env, raw_env, env

@@ -15,7 +15,7 @@ Everything is tile based. One call of :meth:`Game.step` is one environment step:
 5. the step counter advances and the outcome is checked.
 
 The game keeps, besides the unit objects, padded binary occupancy layers as each team
-sees them (``views``), which the observations slice; :class:`tank.observation.ViewUpkeep`
+sees them (``views``), which the observations slice; :class:`tank.views.ViewUpkeep`
 keeps them in step with the game.
 
 Copies (``copy.deepcopy``, pickle) must step exactly like the original, so no attribute
@@ -29,8 +29,8 @@ from operator import itemgetter
 
 import numpy as np
 
-from .observation import ViewUpkeep
 from .scenario import BRICK, EMPTY, STONE, TEAM_NAMES, Scenario
+from .views import PAD, ViewUpkeep
 
 UP, RIGHT, DOWN, LEFT = 0, 1, 2, 3
 ROW_STEP = (-1, 0, 1, 0)  # per facing
@@ -111,20 +111,20 @@ class Bullet:
 class Game:
     """The live game of one scenario. Call :meth:`reset` before :meth:`step`.
 
-    ``pad`` is the width of the border around ``views`` (half the observation window),
-    so that a window centred on any tile is a plain slice. ``views[t]`` holds the layers
-    as team ``t`` sees them (friendly channels first), so no observation reorders channels;
-    ``layers`` is ``views[0]``: absolute channels (red, blue), used by ``state()``.
+    ``pad`` is the width of the border around ``views`` (:data:`tank.views.PAD`, half the
+    observation window), so that a window centred on any tile is a plain slice. ``views[t]``
+    holds the layers as team ``t`` sees them (friendly channels first), so no observation
+    reorders channels; ``layers`` is ``views[0]``: absolute channels (red, blue), used by ``state()``.
     """
 
     team_names = TEAM_NAMES
 
-    def __init__(self, scenario: Scenario, pad: int = 12):
+    def __init__(self, scenario: Scenario):
         self.scenario = scenario
         self.rules = scenario.rules
         self.height, self.width = scenario.height, scenario.width
         self.max_steps = scenario.rules.max_steps
-        self.pad = pad
+        self.pad = PAD
         self.teams_present = tuple(team for team in (0, 1) if scenario.spawns[team])
         self.n_tanks = sum(len(s) for s in scenario.spawns)
         # a bullet leaves the map within max(height, width) tiles, so faster ones fly no further:
@@ -133,18 +133,32 @@ class Game:
         speeds = {min(scenario.tank_type(team).bullet_speed, self._longest_flight) for team in self.teams_present}
         self._bullet_speed = speeds.pop() if len(speeds) == 1 else 0  # sub-steps per step when all tanks agree
         self._base_tiles = {where for where in scenario.bases if where is not None}
-        self._view_upkeep = ViewUpkeep(scenario, pad)
+        self._view_upkeep = ViewUpkeep(scenario)
         self._n_red = len(scenario.spawns[0])  # tanks are red's, then blue's
         self._start = self._start_map()
-        # distance (tiles) from every tile to every point candidate: Manhattan, or the path around
-        # stone walls and bases (rule ``path_distance``); both depend on the scenario only
-        measure = _path_distances if self.rules.path_distance else _manhattan_distances
-        self._distance_arrays = {point: measure(scenario, point) for point in scenario.point_candidates}
-        self._distance_rows = {point: table.tolist() for point, table in self._distance_arrays.items()}
-        # [team]: the same distance from every tile to that team's enemy base (rule reward_base_distance), or None
-        enemy_bases = [scenario.bases[1 - team] if self.rules.reward_base_distance else None for team in (0, 1)]
-        self._enemy_base_rows = [None if base is None else measure(scenario, base).tolist() for base in enemy_bases]
+        # the distance tables with every base standing, the start of every episode (built once)
+        self._start_distances = self._distance_tables(self._base_tiles)
+        self._distance_arrays, self._distance_rows, self._enemy_base_rows = self._start_distances
         self.rng = np.random.default_rng()
+
+    def _distance_tables(self, standing_bases) -> tuple[dict, dict, list]:
+        """The distance (tiles) from every tile to every point candidate, as arrays and as ``[row][col]``
+        lists, and ``[team]``: the same distance to that team's enemy base (rule ``reward_base_distance``;
+        None without it or without that base). Manhattan, or with the rule ``path_distance`` the path
+        around stone walls and the bases of ``standing_bases`` (their tiles): a fallen base's ruin is
+        passable, so the tables change when a base falls, and only then."""
+        sc = self.scenario
+        if self.rules.path_distance:
+            def measure(point):
+                return path_distances(sc, point, standing_bases)
+        else:
+            def measure(point):
+                return _manhattan_distances(sc, point)
+        arrays = {point: measure(point) for point in sc.point_candidates}
+        rows = {point: table.tolist() for point, table in arrays.items()}
+        enemy_bases = [sc.bases[1 - team] if self.rules.reward_base_distance else None for team in (0, 1)]
+        enemy_base_rows = [None if base is None else measure(base).tolist() for base in enemy_bases]
+        return arrays, rows, enemy_base_rows
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator) -> None:
@@ -182,6 +196,7 @@ class Game:
         ]
         if self.rules.spawn_jitter:
             self._jitter_starts(rng)
+        self._distance_arrays, self._distance_rows, self._enemy_base_rows = self._start_distances
         self.live_tanks = list(self.tanks)  # read-only outside; rebuilt after a step in which a tank died
         self._live_per_team = [sum(t.team == team for t in self.tanks) for team in (0, 1)]
         self._base_lost = [False, False]
@@ -298,13 +313,30 @@ class Game:
 
     def point_distance(self, point: tuple[int, int], row: int, col: int) -> int:
         """Distance in tiles from (row, col) to the point candidate ``point``: Manhattan, or with the
-        rule ``path_distance`` the shortest path around stone walls and bases (bricks count as
-        passable: a tank shoots through them); ``height * width`` where no such path exists."""
+        rule ``path_distance`` the shortest path around stone walls and standing bases (bricks and the
+        ruin of a base count as passable: a tank shoots through bricks and drives over ruins);
+        ``height * width`` where no such path exists."""
         return self._distance_rows[point][row][col]
 
     def point_distance_table(self, point: tuple[int, int]) -> list[list[int]]:
         """:meth:`point_distance` to ``point`` from every tile, ``[row][col]`` (shared: do not change it)."""
         return self._distance_rows[point]
+
+    @property
+    def point_distance_tables(self) -> dict[tuple[int, int], list[list[int]]]:
+        """:meth:`point_distance_table` of every point candidate; a new dict whenever the distances change
+        (a base fell, under the rule ``path_distance``), so a reader may keep it and compare it by identity."""
+        return self._distance_rows
+
+    def _follow_fallen_bases(self) -> None:
+        """Rule ``path_distance``: a base fell, and paths may now cross its ruin. The distance tables are
+        measured again around the bases still standing, and so are the distances that the next step's
+        shaping starts from: a tank is shaped only for its own moves, never for a change of the map."""
+        standing = {(base.row, base.col) for base in self.bases if base.alive}
+        self._distance_arrays, self._distance_rows, self._enemy_base_rows = self._distance_tables(standing)
+        self._measure_point_distances()
+        self._point_distance = [self._nearest_point_distance(t) for t in self.tanks]
+        self._base_distance = [self.enemy_base_distance(t) for t in self.tanks]
 
     def _point_distances(self) -> list[list[int]]:
         """``[row][col]``: :meth:`point_distance` to the nearest active point, 0 without points.
@@ -362,14 +394,20 @@ class Game:
                 tank.cooldown -= 1
             if tank.move_wait:
                 tank.move_wait -= 1
+        base_fell = False
         if self.bullets or fired:
             self._fly_bullets(fired)
             self._view_upkeep.draw_bullets(self.views, self.bullets)  # they move every step
+            base_fell = self._base_fell
         if self.tank_destroyed:
             self.live_tanks = [tank for tank in live if tank.alive]
             self._live_per_team = [sum(t.team == team for t in self.live_tanks) for team in (0, 1)]
         self.step_count += 1
         self._check_outcome()
+        # a base fell: the distances change, unless nothing reads them again (the game is over, and no
+        # point slots are sorted by them in the last observation); a base's fall usually ends the game
+        if base_fell and self.rules.path_distance and not (self.over and not self.points):
+            self._follow_fallen_bases()
         if any(rewards):
             red = blue = 0.0  # added in tank order (not sum(): from Python 3.12 it rounds differently)
             for reward in rewards[: self._n_red]:
@@ -459,6 +497,7 @@ class Game:
         # Walls and units hit during one sub-step are removed only after it, so that bullets
         # arriving together at a brick or tank are all stopped, whatever their list order.
         self._wrecks: list[tuple[int, int]] = []
+        self._base_fell = False
         terrain, tank_at, base_tiles = self.terrain_rows, self.tank_at, self._base_tiles
         for b in self.bullets:  # a tank may have driven onto a bullet already in flight
             # _hit_at only where something can stop the bullet (most tiles are empty)
@@ -505,6 +544,7 @@ class Game:
                     if base.row == r and base.col == c:
                         self._set_blocked(r, c, 0)  # the ruin is passable
                         upkeep.clear_unit(self.views, base.team, r, c)
+                        self._base_fell = True
         self._wrecks = []
 
     @staticmethod
@@ -620,15 +660,15 @@ def _manhattan_distances(scenario: Scenario, point: tuple[int, int]) -> np.ndarr
     return np.abs(rows - point[0]) + np.abs(cols - point[1])
 
 
-def _path_distances(scenario: Scenario, point: tuple[int, int]) -> np.ndarray:
+def path_distances(scenario: Scenario, point: tuple[int, int], bases) -> np.ndarray:
     """int64 (height, width): length in tiles of the shortest 4-neighbour path from every tile to
-    ``point`` that crosses no stone wall and no base (bricks are passable: a tank can shoot them
-    away); ``height * width`` on tiles from which no such path reaches ``point``."""
+    ``point`` that crosses no stone wall and none of the tiles ``bases`` (the bases' tiles; the
+    defending bot adds the bricks, which are passable otherwise: a tank can shoot them away);
+    ``height * width`` on tiles from which no such path reaches ``point``."""
     height, width = scenario.height, scenario.width
     walls = (scenario.terrain == STONE).tolist()
-    for where in scenario.bases:
-        if where is not None:
-            walls[where[0]][where[1]] = True
+    for r, c in bases:
+        walls[r][c] = True
     distance = [[height * width] * width for _ in range(height)]
     distance[point[0]][point[1]] = 0
     frontier = [point]

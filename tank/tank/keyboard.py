@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .controllers import Controller
+from .match import Command
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402  (key codes; this module is only used by the play tool)
@@ -82,7 +83,19 @@ SOLO = KeyScheme(
     shoot=PLAYER_ONE.shoot + PLAYER_TWO.shoot, switch=PLAYER_ONE.switch + PLAYER_TWO.switch,
     move_label="WASD / ARROWS", shoot_label="SPACE / ENTER", switch_label="TAB / R-SHIFT",
 )
-GLOBAL_KEYS_LEGEND = ["  P  pause / resume", "  ESC  quit"]
+GLOBAL_KEYS_LEGEND = ["  ENTER  start / next round", "  P  pause / resume", "  R  new match", "  ESC  quit"]
+
+
+def control_command(key: int) -> Command | None:
+    """The window command of a control key (tank.match.MatchFlow says what it does when), or None.
+    ENTER is also a shoot key: while a round is played it goes to the players."""
+    return _CONTROL_KEYS.get(key)
+
+
+_CONTROL_KEYS = {
+    pygame.K_RETURN: Command.ENTER, pygame.K_KP_ENTER: Command.ENTER, pygame.K_p: Command.PAUSE,
+    pygame.K_r: Command.RESTART, pygame.K_ESCAPE: Command.QUIT,
+}
 
 
 def keys_to_action(held: Container[int], scheme: KeyScheme, last_direction: str | None = None) -> np.ndarray:

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 from .controllers import (
     BotController, Controller, IdleController, MapFrameController, PolicyController, PolicyFactory, describe,
+    make_policy,
 )
 from .env import TankEnv
 from .scenario import TEAM_NAMES
@@ -64,7 +65,8 @@ def build_controllers(
         elif team in policies:
             factory, name = policies[team]
             for agent in agents:
-                policy = factory(agent, env.observation_space(agent), env.action_space(agent))
+                policy = make_policy(factory, f"policy:{name}", agent, env.observation_space(agent),
+                                     env.action_space(agent))
                 controllers[agent] = PolicyController(policy, name=f"policy:{name}")
         else:
             controllers.update(dict.fromkeys(agents, BotController(difficulty, bot_seed)))

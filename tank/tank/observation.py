@@ -18,14 +18,13 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .scenario import BRICK, STALL_STEPS, STONE, Scenario
-
-if TYPE_CHECKING:  # game.py imports this module (ViewUpkeep)
-    from .game import Bullet, Game
+from .game import Game
+from .rules import STALL_STEPS
+from .scenario import Scenario
+from .views import IMAGE_CHANNELS, N_LAYERS, WINDOW
 
 FEATURE_NAMES = (
     "alive", "hp", "row", "col", "rel_row", "rel_col",
@@ -38,16 +37,10 @@ STATUS_NAMES = (  # the own-status slot (rule observe_status; stalled: observe_s
     "enemy_line_up", "enemy_line_right", "enemy_line_down", "enemy_line_left",
 )
 STATUS_WIDTH = len(STATUS_NAMES)
-IMAGE_CHANNELS = ("stone", "brick", "friendly_units", "enemy_units", "friendly_bullets", "enemy_bullets")
-WINDOW = 25
 _ZERO_SLOT = (0.0,) * SLOT_WIDTH
 _FIRST_LINE_BIT = STATUS_NAMES.index("enemy_line_up")  # then right, down, left: the directions' order
 _INDEX_CACHE_SIZE = 4096  # gather indices kept per builder, one per (observers, point orders)
 _ONE_HOT = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))  # per facing
-# channels of Game.views[team] (IMAGE_CHANNELS): stone, brick, friendly units, enemy units, friendly bullets,
-# enemy bullets; the unit and bullet layers of team t are + 0 in its own view, + 1 in the other team's
-STONE_LAYER, BRICK_LAYER, UNIT_LAYER, BULLET_LAYER = 0, 1, 2, 4
-N_LAYERS = len(IMAGE_CHANNELS)
 
 
 @lru_cache(maxsize=None)
@@ -55,84 +48,6 @@ def _float32_packer(count: int) -> struct.Struct:
     """Packs ``count`` python floats as float32 into a buffer (a numpy array): a few times cheaper than
     numpy's conversion of a python list, which looks at every element's type first."""
     return struct.Struct(f"={count}f")
-
-
-class ViewUpkeep:
-    """Keeps ``Game.views`` in step with the game: the game says what moved or fell, this writes it.
-
-    ``Game.views`` is float32 (2, N_LAYERS, height + 2 pad, width + 2 pad): ``views[t]`` the layers
-    as team ``t`` sees them (friendly channels first, so no observation reorders channels), padded by
-    ``pad`` (half the observation window) so that a window centred on any tile is a plain slice.
-
-    The views array is the game's, passed to every call: an object that kept it, or a flat view of it,
-    would be copied (``copy.deepcopy``, pickle) as an array of its own and drift apart from the game's.
-    Flat views are made where they are written (``views.ravel()``, not ``reshape(-1)``: on a C-contiguous
-    array both return a view, and ravel is about four times cheaper, which counts in code that runs every
-    step); a cell is written as one int index of the flat array.
-    """
-
-    def __init__(self, scenario: Scenario, pad: int):
-        self.scenario, self.pad = scenario, pad
-        self.padded_width = scenario.width + 2 * pad
-        size = (scenario.height + 2 * pad) * self.padded_width  # cells per layer
-        # flat offsets of team t's (unit or bullet) layer in (red view, blue view) of views.ravel()
-        self.unit_offsets = [((UNIT_LAYER + t) * size, (N_LAYERS + UNIT_LAYER + 1 - t) * size) for t in (0, 1)]
-        self.bullet_offsets = [((BULLET_LAYER + t) * size, (N_LAYERS + BULLET_LAYER + 1 - t) * size) for t in (0, 1)]
-        self._start = self._start_views()  # the views at every episode's start, built once
-        self.bullet_cells: list[tuple[int, int]] = []  # the flat cells the bullets were drawn on
-
-    def _start_views(self) -> np.ndarray:
-        sc, p = self.scenario, self.pad
-        views = np.zeros((2, N_LAYERS, sc.height + 2 * p, sc.width + 2 * p), dtype=np.float32)
-        views[:, STONE_LAYER] = 1.0  # off the map counts as stone
-        views[:, STONE_LAYER, p:-p, p:-p] = sc.terrain == STONE
-        views[:, BRICK_LAYER, p:-p, p:-p] = sc.terrain == BRICK
-        for team in (0, 1):
-            for r, c in sc.spawns[team]:
-                self._mark_unit(views, team, r, c, 1.0)
-        for team, where in enumerate(sc.bases):
-            if where is not None:
-                self._mark_unit(views, team, where[0], where[1], 1.0)
-        return views
-
-    def reset(self) -> np.ndarray:
-        """A new views array: the map, the tanks at their spawns and the bases, no bullets."""
-        self.bullet_cells = []
-        return self._start.copy()
-
-    def _mark_unit(self, views: np.ndarray, team: int, row: int, col: int, value: float) -> None:
-        p = self.pad
-        views[0, UNIT_LAYER + team, row + p, col + p] = value
-        views[1, UNIT_LAYER + 1 - team, row + p, col + p] = value
-
-    def move_unit(self, views: np.ndarray, team: int, row: int, col: int, new_row: int, new_col: int) -> None:
-        """``team``'s tank moved from tile (row, col) to (new_row, new_col): its mark in both views."""
-        flat, width, p = views.ravel(), self.padded_width, self.pad
-        red, blue = self.unit_offsets[team]
-        old, new = (row + p) * width + col + p, (new_row + p) * width + new_col + p
-        flat[red + old] = flat[blue + old] = 0.0
-        flat[red + new] = flat[blue + new] = 1.0
-
-    def clear_unit(self, views: np.ndarray, team: int, row: int, col: int) -> None:
-        """``team``'s tank or base on tile (row, col) was destroyed."""
-        self._mark_unit(views, team, row, col, 0.0)
-
-    def clear_brick(self, views: np.ndarray, row: int, col: int) -> None:
-        """The brick on tile (row, col) was shot away."""
-        views[:, BRICK_LAYER, row + self.pad, col + self.pad] = 0.0
-
-    def draw_bullets(self, views: np.ndarray, bullets: list[Bullet]) -> None:
-        """The bullet layers redrawn: the last cells cleared, every live bullet's tile marked."""
-        flat, p, width, offsets = views.ravel(), self.pad, self.padded_width, self.bullet_offsets
-        for red_cell, blue_cell in self.bullet_cells:
-            flat[red_cell] = flat[blue_cell] = 0.0
-        cells = []
-        for b in bullets:
-            red, blue = offsets[b.team]
-            cell = (b.row + p) * width + b.col + p
-            flat[red + cell] = flat[blue + cell] = 1.0
-            cells.append((red + cell, blue + cell))
-        self.bullet_cells = cells
 
 
 @dataclass(frozen=True)
@@ -200,6 +115,19 @@ def observation_layout(scenario: Scenario) -> ObservationLayout:
     return ObservationLayout(tuple((name, count) for name, count in slots if count))
 
 
+def observation_bounds(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) of every number an observation of ``scenario`` can hold, float32 (size,).
+
+    All are in [-1, 1] but the rule ``observe_stall``'s reading, which goes on growing while a tank stands
+    (policies stuck in one state see it change): at most ``max_steps / STALL_STEPS``, a tank that never moved.
+    """
+    layout = observation_layout(scenario)
+    low, high = np.full(layout.size, -1.0, np.float32), np.ones(layout.size, np.float32)
+    if scenario.rules.observe_stall:  # (the rule needs observe_status: the reading sits in the status slot)
+        high[layout.slot_offset("status") + STATUS_NAMES.index("stalled")] = scenario.rules.max_steps / STALL_STEPS
+    return low, high
+
+
 class ObservationBuilder:
     """Builds observations and states of a :class:`Game` with few numpy operations per step.
 
@@ -258,6 +186,7 @@ class ObservationBuilder:
         self._first_point_slot = self.layout.slot_offset("points") // SLOT_WIDTH if self.n_points else None
         self._ordered_points: list[tuple[int, int]] | None = None  # the points _order_at was made for
         self._order_at: dict[tuple[int, int], tuple[int, ...]] = {}  # observer's tile -> point order
+        self._ordered_tables: dict | None = None  # the game.point_distance_tables _order_at was made from
         self._point_tables: list[list[list[int]]] = []  # game.point_distance_table of each ordered point
         self._fixed_key: list | None = None  # the base HPs and points that the table's rows hold
         self._fixed_positions: tuple[list, list] = ([], [])  # the positions of the base and point rows
@@ -398,7 +327,7 @@ class ObservationBuilder:
         tanks, views = game.tanks, game.views
         for j, index in enumerate(indices):
             tank = tanks[index]
-            # views are padded by WINDOW // 2, so the window centred on the tank starts at (row, col)
+            # views are padded by PAD = WINDOW // 2, so the window centred on the tank starts at (row, col)
             images[j] = views[tank.team, :, tank.row : tank.row + WINDOW, tank.col : tank.col + WINDOW]
         return out
 
@@ -449,10 +378,11 @@ class ObservationBuilder:
         Manhattan or path distance in tiles; a tie keeps the order of ``game.points``). Points are
         interchangeable, and with a fixed order a policy would first have to learn which of its slots
         holds the nearest point."""
-        points, tanks = game.points, game.tanks
-        if points != self._ordered_points:  # points move only when collected: orders per tile until then
-            self._ordered_points, self._order_at = list(points), {}
-            self._point_tables = [game.point_distance_table(point) for point in points]
+        points, tanks, distance_tables = game.points, game.tanks, game.point_distance_tables
+        # points move only when collected, the distances only when a base falls: orders per tile until then
+        if points != self._ordered_points or distance_tables is not self._ordered_tables:
+            self._ordered_points, self._ordered_tables, self._order_at = list(points), distance_tables, {}
+            self._point_tables = [distance_tables[point] for point in points]
         order_at, tables, orders = self._order_at, self._point_tables, []
         for index in indices:
             tile = (tanks[index].row, tanks[index].col)

@@ -47,6 +47,7 @@ TERRAIN_EMPTY, TERRAIN_BRICK, TERRAIN_STONE = 0, 1, 2
 FACING_VECTORS = ((0, -1), (1, 0), (0, 1), (-1, 0))
 
 LegendLine = str | tuple[str, RGB]
+Message = str | Sequence[str]  # one line, or a big first line and smaller ones below it
 
 
 def import_pygame() -> Any:
@@ -81,13 +82,15 @@ class Renderer:
         self._window_closed_by_user = False
 
     # ------------------------------------------------------------------ public API
-    def draw(self, game: Any, *, selected: Collection[str] = (), message: str | None = None) -> np.ndarray:
+    def draw(self, game: Any, *, selected: Collection[str] = (), message: Message | None = None,
+             status: str | None = None) -> np.ndarray:
         """Return the frame as a uint8 array (H, W, 3), H including the HUD strip.
 
         ``selected`` names agents to outline (the play tool's human-controlled tanks);
-        ``message`` is written across the map (e.g. "PAUSED").
+        ``message`` is written across the map (e.g. "PAUSED", or lines: the first big);
+        ``status`` is added to the HUD (the play tool's match tally).
         """
-        frame = self._frame(game, selected, message)
+        frame = self._frame(game, selected, message, status)
         # surfarray is indexed (x, y); the array convention is (row, col).
         return np.ascontiguousarray(self._pygame.surfarray.array3d(frame).transpose(1, 0, 2), dtype=np.uint8)
 
@@ -97,7 +100,8 @@ class Renderer:
         fps: int,
         *,
         selected: Collection[str] = (),
-        message: str | None = None,
+        message: Message | None = None,
+        status: str | None = None,
         handle_events: bool = True,
     ) -> None:
         """Draw the frame in a window and wait so that calls come at most ``fps`` per second.
@@ -108,7 +112,7 @@ class Renderer:
         """
         if self._window_closed_by_user:
             return
-        frame = self._frame(game, selected, message)
+        frame = self._frame(game, selected, message, status)
         pygame = self._pygame
         if self._window is None or self._window.get_size() != frame.get_size():
             pygame.display.init()
@@ -139,12 +143,12 @@ class Renderer:
             self._font = self._pygame.font.Font(None, 20)
             self._big_font = self._pygame.font.Font(None, 40)
 
-    def _frame(self, game: Any, selected: Collection[str], message: str | None) -> Any:
+    def _frame(self, game: Any, selected: Collection[str], message: Message | None, status: str | None = None) -> Any:
         self._ensure_pygame()
         pygame = self._pygame
         ts = self.tile_size
         map_w, map_h = game.width * ts, game.height * ts
-        hud_lines = self._hud_lines(game, map_w)
+        hud_lines = self._hud_lines(game, map_w, status)
         line_h = self._font.get_linesize()
         hud_h = len(hud_lines) * line_h + 8
         panel_w, panel_h = self._legend_size()
@@ -160,7 +164,7 @@ class Renderer:
             self._draw_message(board, message)
         return frame
 
-    def _hud_items(self, game: Any) -> list[tuple[str, RGB]]:
+    def _hud_items(self, game: Any, status: str | None) -> list[tuple[str, RGB]]:
         items = [(f"Step {game.step_count}/{game.max_steps}", HUD_TEXT)]
         for team, name in enumerate(game.team_names):
             tanks = [t for t in game.tanks if t.team == team]
@@ -169,14 +173,16 @@ class Renderer:
             alive = sum(1 for t in tanks if t.alive)
             score = float(game.scores[team])
             items.append((f"{name.upper()} {score:.2f}  tanks {alive}/{len(tanks)}", TEAM_LIGHT[team]))
+        if status:
+            items.append((status, SELECTED))
         return items
 
-    def _hud_lines(self, game: Any, width: int) -> list[list[tuple[str, RGB]]]:
+    def _hud_lines(self, game: Any, width: int, status: str | None = None) -> list[list[tuple[str, RGB]]]:
         """Lay HUD items out left to right, wrapping onto a new line where the map is narrow."""
         gap = 18
         lines: list[list[tuple[str, RGB]]] = [[]]
         used = 6
-        for text, colour in self._hud_items(game):
+        for text, colour in self._hud_items(game, status):
             w = self._font.size(text)[0]
             if lines[-1] and used + w > width:
                 lines.append([])
@@ -208,19 +214,30 @@ class Renderer:
         for i, (text, colour) in enumerate(self.legend):
             panel.blit(self._font.render(text, True, colour), (10, 8 + i * line_h))
 
-    def _draw_message(self, board: Any, message: str) -> None:
+    def _draw_message(self, board: Any, message: Message) -> None:
+        """``message`` on a dark band across the middle of the map: a string in the big font, or
+        lines, the first big and the others below it in the small one."""
         pygame = self._pygame
-        image = self._big_font.render(message, True, (255, 255, 255))
-        if image.get_width() > board.get_width() - 8:  # narrow map: shrink the text to fit
-            width = board.get_width() - 8
-            height = max(1, round(image.get_height() * width / image.get_width()))
-            image = pygame.transform.smoothscale(image, (width, height))
-        band_h = image.get_height() + 16
+        lines = [message] if isinstance(message, str) else list(message)
+        images = [self._fitted(font.render(text, True, (255, 255, 255)), board.get_width() - 8)
+                  for text, font in zip(lines, [self._big_font] + [self._font] * (len(lines) - 1))]
+        gap = 4
+        band_h = sum(image.get_height() for image in images) + gap * (len(images) - 1) + 16
         band = pygame.Surface((board.get_width(), band_h), pygame.SRCALPHA)
         band.fill((0, 0, 0, 170))
         y = (board.get_height() - band_h) // 2
         board.blit(band, (0, y))
-        board.blit(image, ((board.get_width() - image.get_width()) // 2, y + 8))
+        y += 8
+        for image in images:
+            board.blit(image, ((board.get_width() - image.get_width()) // 2, y))
+            y += image.get_height() + gap
+
+    def _fitted(self, image: Any, width: int) -> Any:
+        """``image`` shrunk to ``width`` pixels if it is wider (a narrow map)."""
+        if image.get_width() <= width:
+            return image
+        height = max(1, round(image.get_height() * width / image.get_width()))
+        return self._pygame.transform.smoothscale(image, (width, height))
 
     # ------------------------------------------------------------------ the board
     def _draw_board(self, board: Any, game: Any, selected: set[str]) -> None:

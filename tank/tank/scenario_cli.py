@@ -14,7 +14,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from .scenario import TEAM_NAMES, Scenario, ScenarioError, load_scenario, rules_table, write_template
+from .rules import ScenarioError, rules_table
+from .scenario import TEAM_NAMES, Scenario
+from .workbook import load_scenario, write_template
 
 
 def summary(scenario: Scenario) -> str:

@@ -7,5 +7,6 @@ see :class:`tank.env.TankEnv`.
 """
 
 from .env import make_task
+from .tasks import TASKS
 
-parallel_env, raw_env, env = make_task("tank_scoring_v0", "scoring.xlsx", __name__, controlled_teams=("red",))
+parallel_env, raw_env, env = make_task(TASKS["scoring"])

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from tank.game import Game
-from tank.scenario import DEFAULT_UNITS, UnitType, load_scenario, write_scenario
+from tank.rules import DEFAULT_UNITS, UnitType
+from tank.workbook import load_scenario, write_scenario
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")

@@ -10,7 +10,8 @@ import pytest
 from tank import battle_v0
 from tank.env import TankEnv, shipped_scenario
 from tank.observation import SLOT_WIDTH, STATUS_NAMES, ObservationBuilder
-from tank.scenario import ScenarioError, load_scenario
+from tank.rules import ScenarioError
+from tank.workbook import load_scenario
 
 # joystick actions [move_x, move_y, shoot]
 UP, RIGHT, DOWN, LEFT, STAY = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1), (0, 0, -1)
@@ -148,7 +149,7 @@ def test_the_keyboard_and_the_bot_still_steer_blue_by_the_map_when_its_view_is_m
 
 
 def test_spawn_jitter_starts_tanks_near_their_spawns_on_free_tiles():
-    from tank.observation import UNIT_LAYER
+    from tank.views import UNIT_LAYER
     from tank.scenario import EMPTY
 
     scenario = load_scenario(shipped_scenario("battle.xlsx"))

@@ -11,7 +11,8 @@ from tank.game import LEFT as L
 from tank.game import RIGHT as R
 from tank.game import UP as U
 from tank.observation import ObservationBuilder
-from tank.scenario import BRICK, EMPTY, load_scenario
+from tank.scenario import BRICK, EMPTY
+from tank.workbook import load_scenario
 
 # joystick actions [move_x, move_y, shoot]
 UP, RIGHT, DOWN, LEFT = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1)

@@ -16,10 +16,9 @@ from tank.controllers import BotController
 from tank.env import shipped_scenario
 from tank.episode import run_episode
 from tank.recording import EpisodeFormatError, load_episode, save_episode
-from tank.scenario import (
-    BRICK, DEFAULT_UNITS, STONE, Rules, Scenario, ScenarioError, UnitType, load_scenario, template_map,
-    write_scenario,
-)
+from tank.rules import DEFAULT_UNITS, Rules, ScenarioError, UnitType
+from tank.scenario import BRICK, STONE, Scenario
+from tank.workbook import load_scenario, template_map, write_scenario
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +45,7 @@ def test_a_scenario_built_in_code_is_checked_like_a_workbook(duel):
         ({"terrain": np.zeros((13, 13), dtype=float)}, "terrain must be a 2-D array of whole numbers"),
         ({"point_candidates": (duel.spawns[0][0],)}, r"point_candidates\[0\] .* is the tile of spawns"),
         ({"units": {"red_tank": DEFAULT_UNITS["tank"]}}, "units must be a dict with the keys"),
-        ({"rules": {"max_steps": 5}}, "rules must be a tank.scenario.Rules"),
+        ({"rules": {"max_steps": 5}}, "rules must be a tank.rules.Rules"),
     ]
     for change, message in cases:
         with pytest.raises(ScenarioError, match=message):

@@ -13,7 +13,9 @@ from tank import battle_v0, scoring_v0
 from tank.bots import ScriptedBot
 from tank.env import TankEnv, shipped_scenario
 from tank.game import COL_STEP, ROW_STEP, Game
-from tank.scenario import BRICK, DEFAULT_UNITS, EMPTY, STONE, Rules, Scenario, UnitType, load_scenario
+from tank.rules import DEFAULT_UNITS, Rules, UnitType
+from tank.scenario import BRICK, EMPTY, STONE, Scenario
+from tank.workbook import load_scenario
 
 
 class InvariantChecker:

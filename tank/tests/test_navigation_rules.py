@@ -7,7 +7,7 @@ import pytest
 
 from tank.game import Game
 from tank.observation import SLOT_WIDTH, STATUS_NAMES, ObservationBuilder
-from tank.scenario import STALL_STEPS, ScenarioError
+from tank.rules import STALL_STEPS, ScenarioError
 
 # joystick actions [move_x, move_y, shoot]
 UP, RIGHT, DOWN, LEFT, STAY = (0, 1, -1), (1, 0, -1), (0, -1, -1), (-1, 0, -1), (0, 0, -1)
@@ -70,8 +70,8 @@ def test_path_shaping_rewards_the_detour_that_manhattan_shaping_punishes(make_sc
         assert rewards == expected, path_distance
 
 
-def nearest_point(game) -> tuple[int, int]:
-    builder = ObservationBuilder(game.scenario)
+def nearest_point(game, builder=None) -> tuple[int, int]:
+    builder = builder or ObservationBuilder(game.scenario)
     features, _ = builder.layout.split(builder.observe(game, [0]))
     row, col = features[0, builder.layout.slot_offset("points") // SLOT_WIDTH, 2:4]
     return round(row * (game.height - 1)), round(col * (game.width - 1))
@@ -86,6 +86,72 @@ def test_points_are_ordered_by_the_rule_s_distance(make_scenario):
                            {**two_points, "path_distance": path_distance}, points=points)
             # Manhattan: a tie, the order of game.points stays; path: (4,4) is nearer
             assert nearest_point(game) == (points[0] if not path_distance else (4, 4)), (path_distance, points)
+
+
+# a stone wall with a base (1 HP) in its gap: the way across goes around the wall's right end
+# until the base falls, then over its ruin
+RUIN_RULES = {"path_distance": 1, "win_destroy_base": 0, "reward_point": 0.0, "reward_base_damage": 0.0,
+              "reward_base_destroyed": 0.0}
+SHOOT = (0, 0, 1)
+
+
+def ruin_game(make_scenario, text, rules, points=None) -> Game:
+    """A reset game on ``text`` with 1-HP bases; with ``points``, the first seed that draws them."""
+    game = Game(make_scenario(text, rules={**RUIN_RULES, **rules}, base={"hp": 1.0}))
+    for seed in range(100):
+        game.reset(np.random.default_rng(seed))
+        if points is None or game.points == list(points):
+            return game
+    raise AssertionError(f"no seed below 100 draws the points {points}")
+
+
+def play(game, actions) -> list[float]:
+    """The red tank's (index 0) reward of each step of ``actions`` (one per tank)."""
+    return [game.step(np.array(step_actions, dtype=np.float32))[0] for step_actions in actions]
+
+
+def test_point_distances_follow_a_base_that_falls(make_scenario):
+    text = """
+P....P
+......
+SSb...
+..R...
+......
+B....P
+"""
+    game = ruin_game(make_scenario, text, {"active_points": 2, "reward_point_distance": 1.0},
+                     points=[(5, 5), (0, 0)])
+    builder = ObservationBuilder(game.scenario)  # one builder throughout: what it keeps must follow the fall
+    assert game.point_distance((0, 0), 3, 2) == 7  # around the wall
+    assert game.point_distance((0, 0), 2, 2) == 36  # the standing base: no way through it
+    assert nearest_point(game, builder) == (5, 5)  # 5 tiles, (0, 0) is 7
+    rewards = play(game, [(SHOOT, STAY)])  # the red tank shoots the blue base down
+    assert not game.bases[0].alive
+    assert game.point_distance((0, 0), 3, 2) == 5 and game.point_distance((0, 0), 2, 2) == 4  # over the ruin
+    rewards += play(game, [(UP, STAY)])  # onto the ruin
+    assert nearest_point(game, builder) == (0, 0)  # 4 tiles up and left; (5, 5) is 6
+    rewards += play(game, [(UP, STAY), (UP, STAY), (LEFT, STAY)])
+    # one tile nearer each step, as the rule's 1.0 per tile says: no spike on the ruin (it was 36 tiles away)
+    assert rewards == [0.0, 1.0, 1.0, 1.0, 1.0]
+    game.reset(np.random.default_rng(0))  # the base stands again
+    assert game.point_distance((0, 0), 2, 2) == 36
+
+
+def test_base_distances_follow_a_base_that_falls(make_scenario):
+    # blue shoots the red base in the wall's gap; red then drives over the ruin toward the blue base
+    text = """
+b.....
+......
+SSr.R.
+..B...
+......
+......
+"""
+    game = ruin_game(make_scenario, text, {"reward_base_distance": 1.0})
+    assert game.enemy_base_distance(game.tanks[0]) == 6
+    rewards = play(game, [(STAY, SHOOT), (LEFT, STAY), (LEFT, STAY), (UP, STAY)])
+    assert [base.alive for base in game.bases] == [False, True]
+    assert rewards == [0.0, 1.0, 1.0, 1.0]  # (2,4) -> (2,3) -> the ruin (2,2) -> (1,2): 6 -> 5 -> 4 -> 3 tiles
 
 
 def test_status_slot_holds_the_blocked_bits_of_the_mask_and_the_time_left(make_scenario):

@@ -12,8 +12,10 @@ import pytest
 
 from tank import battle_v0, scoring_v0
 from tank.env import shipped_scenario
-from tank.observation import IMAGE_CHANNELS, SLOT_WIDTH, WINDOW
-from tank.scenario import EMPTY, STALL_STEPS
+from tank.observation import SLOT_WIDTH
+from tank.rules import STALL_STEPS
+from tank.scenario import EMPTY
+from tank.views import IMAGE_CHANNELS, WINDOW
 
 F32 = np.float32
 

@@ -239,7 +239,7 @@ def test_policy_factory_lets_a_player_take_the_other_team():
 
 def test_policy_controller_checks_the_action():
     controller = PolicyController(lambda obs: np.zeros(2), name="broken")
-    with pytest.raises(ValueError, match=r"broken for 'red_0'.*shape \(2,\)"):
+    with pytest.raises(ValueError, match=r"broken for 'red_0' returned a bad action: .*got \(2,\)"):
         controller.act("red_0", np.zeros(4), None)
     policy = random_policy("red_0", None, None)
     assert policy(np.zeros(4)).shape == (3,)
@@ -293,7 +293,7 @@ def test_window_episode_takes_keyboard_input():
     env.reset(seed=0)
     red = [a for a in env.possible_agents if a.startswith("red_")]
     human = HumanPlayer(PLAYER_ONE, 0, red, IdleController())
-    window = _window_with_keys([human], [pygame.K_SPACE])  # also ends the final "press a key" wait
+    window = _window_with_keys([human], [pygame.K_SPACE])
     controllers = {a: human for a in red} | {a: IdleController() for a in env.possible_agents if a not in red}
     result = run_episode(env, controllers, seed=0, window=window, record=True)
     window.close()
@@ -321,7 +321,8 @@ def test_main_opens_a_window_for_two_players(monkeypatch, tmp_path, capsys):
 
     monkeypatch.setattr(tank.play, "PlayWindow", _pressing_window([pygame.K_SPACE, pygame.K_RETURN]))
     path = tmp_path / "pvp.npz"
-    assert main(["--mode", "pvp", "--max-steps", "4", "--fps", "0", "--seed", "1", "--record", str(path)]) == 0
+    argv = ["--mode", "pvp", "--max-steps", "4", "--fps", "0", "--seed", "1", "--rounds", "1", "--record", str(path)]
+    assert main(argv) == 0
     episode = load_episode(path)
     controllers = episode.metadata["controllers"]
     assert controllers["red_0"] == "keyboard:player 1" and controllers["blue_0"] == "keyboard:player 2"
@@ -337,31 +338,3 @@ def test_without_a_screen_the_tool_says_so(monkeypatch, capsys):
     monkeypatch.setattr(tank.window, "_driver_chosen_by_user", lambda: False)
     assert main(["--mode", "bvb", "--max-steps", "3", "--fps", "0"]) == 1
     assert "cannot open a window" in capsys.readouterr().err
-
-
-def test_wait_for_key_returns_on_a_key_or_quit():
-    env = _env()
-    env.reset(seed=0)
-    window = _window_with_keys([], [pygame.K_x])
-    window.wait_for_key(env.game, "TIME UP")
-    assert not window.quit
-    window = _window_with_keys([], [pygame.K_ESCAPE])
-    window.wait_for_key(env.game, "TIME UP")
-    assert window.quit
-    window.close()
-
-
-@pytest.mark.parametrize(
-    ("outcome", "banner"),
-    [
-        ({"winner": "red", "reason": "base_destroyed"}, "RED WINS"),
-        ({"winner": "draw", "reason": "tanks_destroyed"}, "DRAW"),
-        ({"winner": "draw", "reason": "time_up"}, "TIME UP: DRAW"),
-        ({"winner": None, "reason": "time_up"}, "TIME UP"),
-        ({"winner": None, "reason": "tanks_destroyed"}, "GAME OVER"),
-    ],
-)
-def test_outcome_banner(outcome, banner):
-    from tank.window import outcome_message
-
-    assert outcome_message(outcome) == f"{banner} - press a key"

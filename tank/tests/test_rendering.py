@@ -164,6 +164,25 @@ def test_selected_tank_is_outlined_and_message_drawn():
     assert not np.array_equal(renderer.draw(env.game, message="PAUSED"), plain)
 
 
+def test_a_message_of_several_lines_and_the_hud_status():
+    env = _battle()
+    renderer = Renderer(TILE)
+    plain = renderer.draw(env.game)
+
+    def rows_changed(frame):
+        return int(np.any(frame != plain, axis=(1, 2)).sum())
+
+    one = renderer.draw(env.game, message="RED WINS")
+    lines = ["RED WINS", "RED destroyed the BLUE base", "RED 1 - 0 BLUE, round 2 of 3 next", "", "ENTER  next round"]
+    several = renderer.draw(env.game, message=lines)
+    assert rows_changed(several) > rows_changed(one) > 0, "the band grows with its lines"
+    with_status = renderer.draw(env.game, status="RED 1 - 0 BLUE, round 2 of 3")
+    map_rows = env.game.height * TILE
+    np.testing.assert_array_equal(with_status[-map_rows:], plain[-map_rows:])  # only the HUD changes
+    assert _has_colour(with_status[:-map_rows], SELECTED), "the status is drawn in the HUD"
+    assert not _has_colour(plain[:-map_rows], SELECTED)
+
+
 def test_legend_panel_widens_the_frame():
     env = _battle()
     plain = Renderer(TILE).draw(env.game)

@@ -4,6 +4,9 @@ with errors that name the sheet and cell, and the CLI works."""
 from __future__ import annotations
 
 import dataclasses
+import re
+import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -13,10 +16,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import tank
-from tank.scenario import (
-    BRICK, RULES, STONE, Rules, ScenarioError, load_scenario, rules_table, template_map, write_scenario, write_template,
-)
+from tank.rules import MAX_MAP_SIZE, RULES, Rules, ScenarioError, rules_table
+from tank.scenario import BRICK, STONE
 from tank.scenario_cli import main as cli
+from tank.workbook import load_scenario, template_map, write_scenario, write_template
 
 SCENARIO_DIR = Path(tank.__file__).parent / "scenarios"
 SHIPPED = sorted(SCENARIO_DIR.glob("*.xlsx"))
@@ -61,6 +64,23 @@ def test_shipped_battle_scenario_is_the_paper_s_with_the_navigation_attack_and_l
                                                reward_base_distance=0.1, spawn_jitter=2)
 
 
+def test_the_people_s_battle_is_battle_s_rules_on_a_longer_mirrored_map_with_sturdier_tanks():
+    battle, people = (load_scenario(SCENARIO_DIR / f"{name}.xlsx") for name in ("battle", "people_battle"))
+    assert people.rules == dataclasses.replace(battle.rules, max_steps=600)
+    assert people.height > battle.height and [len(s) for s in people.spawns] == [3, 3]
+    np.testing.assert_array_equal(people.terrain, people.terrain[::-1])  # mirrored top to bottom
+
+    def upside_down(tiles):
+        return sorted((people.height - 1 - r, c) for r, c in tiles)
+
+    assert upside_down(people.spawns[1]) == sorted(people.spawns[0])
+    assert upside_down([people.bases[1]]) == [people.bases[0]]
+    for team in ("red", "blue"):
+        tank, base = people.units[f"{team}_tank"], people.units[f"{team}_base"]
+        assert (tank.hp, tank.fire_cooldown, base.hp) == (8.0, 8, 6.0)
+        assert (tank.move_interval, tank.bullet_speed, tank.bullet_damage) == (1, 2, 1.0)  # as on battle
+
+
 def test_shipped_workbooks_match_their_generator(tmp_path, monkeypatch):
     """The committed .xlsx files are what build_scenarios.py writes (so they can be rebuilt)."""
     import importlib.util
@@ -68,9 +88,10 @@ def test_shipped_workbooks_match_their_generator(tmp_path, monkeypatch):
     spec = importlib.util.spec_from_file_location("build_scenarios", SCENARIO_DIR / "build_scenarios.py")
     builder = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(builder)
-    for name, (text, rules) in builder.SCENARIOS.items():
+    assert set(builder.SCENARIOS) == {path.stem for path in SHIPPED}
+    for name, spec in builder.SCENARIOS.items():
         rebuilt = tmp_path / f"{name}.xlsx"
-        write_scenario(rebuilt, builder.grid(text), rules=rules)
+        builder.write(rebuilt, *spec)
         a, b = load_scenario(rebuilt), load_scenario(SCENARIO_DIR / f"{name}.xlsx")
         assert np.array_equal(a.terrain, b.terrain) and a.spawns == b.spawns and a.bases == b.bases
         assert a.point_candidates == b.point_candidates and a.rules == b.rules and a.units == b.units
@@ -198,6 +219,65 @@ def test_formatted_empty_cells_do_not_grow_the_map(tmp_path):
     scenario = load_scenario(workbook_path)
     assert (scenario.height, scenario.width) == (8, 8)
     assert scenario.spawns == (((1, 1),), ((6, 6),))
+
+
+def _battle_with(tmp_path, sheet: str, cell: str, value=None, bold: bool = False) -> Path:
+    """The shipped battle map with ``value`` (or only a bold font) in ``cell`` of ``sheet``."""
+    from openpyxl.styles import Font
+
+    workbook = openpyxl.load_workbook(SCENARIO_DIR / "battle.xlsx")
+    if bold:
+        workbook[sheet][cell].font = Font(bold=True)
+    else:
+        workbook[sheet][cell] = value
+    path = tmp_path / "far.xlsx"
+    workbook.save(path)
+    return path
+
+
+@pytest.mark.parametrize("sheet", ["map", "units", "rules"])
+def test_a_far_cell_is_refused_in_a_moment_naming_it(tmp_path, sheet):
+    # XFD1048576, the last cell of a sheet: the reader never walks the used range up to it
+    for cell in ("XFD1048576", "A1048576", "XFD1"):
+        path = _battle_with(tmp_path, sheet, cell, "S")
+        start = time.perf_counter()
+        with pytest.raises(ScenarioError, match=rf"sheet '{sheet}' cell {cell}: 'S' is outside .*A1:GR200"):
+            load_scenario(path)
+        assert time.perf_counter() - start < 1.0, cell
+
+
+@pytest.mark.parametrize("sheet", ["map", "units", "rules"])
+def test_a_far_formatted_cell_is_no_value(tmp_path, sheet):
+    path = _battle_with(tmp_path, sheet, "XFD1048576", bold=True)
+    start = time.perf_counter()
+    scenario = load_scenario(path)
+    assert time.perf_counter() - start < 1.0
+    shipped = load_scenario(SCENARIO_DIR / "battle.xlsx")
+    assert np.array_equal(scenario.terrain, shipped.terrain) and scenario.rules == shipped.rules
+
+
+def test_the_map_reaches_the_largest_size_and_no_further(tmp_path):
+    assert MAX_MAP_SIZE == 200  # GR is column 200
+    for cell, shape, tile in (("GR1", (21, 200), (0, 199)), ("A200", (200, 21), (199, 0))):
+        scenario = load_scenario(_battle_with(tmp_path, "map", cell, "S"))  # the 21x21 map, one stone further
+        assert scenario.terrain.shape == shape and scenario.terrain[tile] == STONE
+    for cell in ("GS1", "A201"):
+        with pytest.raises(ScenarioError, match=rf"sheet 'map' cell {cell}: 'S' is outside the largest map, 200x200"):
+            load_scenario(_battle_with(tmp_path, "map", cell, "S"))
+
+
+def test_a_formula_s_saved_value_is_read(tmp_path):
+    path = _broken(tmp_path, _set("units", "E2", "=1+2"))  # the tank's bullet_speed
+    # what a spreadsheet program saves: the formula and its result (openpyxl writes no result)
+    with zipfile.ZipFile(path) as archive:
+        parts = {name: archive.read(name) for name in archive.namelist()}
+    units = "xl/worksheets/sheet2.xml"
+    parts[units], found = re.subn(rb'(<c r="E2"><f>1\+2</f>)<v\s*/>', rb"\1<v>3</v>", parts[units])
+    assert found == 1
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in parts.items():
+            archive.writestr(name, data)
+    assert load_scenario(path).tank_type(0).bullet_speed == 3
 
 
 def test_map_too_small(tmp_path):
