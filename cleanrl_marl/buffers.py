@@ -31,10 +31,11 @@ def keep_freed_memory() -> None:
     """Ask glibc's malloc to keep freed memory in the process instead of returning it to the system.
 
     Every update makes and frees tens of MB (the sampled batch, the activations and gradients). With
-    glibc's default, adaptive thresholds the process gave that memory back after an update and faulted it
-    in again at the next: measured in a default tank run, 4,700 page faults an update and about 6% of the
-    run's time (docs/matd3.md#cost). Allocations up to 32 MB (glibc's maximum) now come from the heap, and
-    up to 1 GB of freed heap is kept. Process-wide; it changes no result. Elsewhere than glibc: nothing.
+    glibc's default, adaptive thresholds the process gives that memory back after an update and faults it
+    in again at the next, page by page, a noticeable share of a tank run's time (docs/matd3.md#cost).
+    Allocations up to 32 MB (glibc's maximum) then come from the heap, and up to 1 GB of freed heap is kept.
+    Process-wide, so the scripts call it once at the start of a run; it changes no result. Elsewhere than
+    glibc: nothing.
     """
     libc_name = ctypes.util.find_library("c")
     libc = ctypes.CDLL(libc_name) if libc_name else None
@@ -61,7 +62,7 @@ class StoredObservations(NamedTuple):
         """The joint observations (B, joint_obs) as the env gave them: each agent's dense part, then its binary part."""
         batch_size, n_agents = self.binary.shape[:2]
         binary = self.binary.movedim(-1, 2).flatten(2)  # (B, n, channels * pixels), the env's order
-        return torch.cat([self.dense.view(batch_size, n_agents, -1), binary.float()], 2).view(batch_size, -1)
+        return torch.cat([self.dense.view(batch_size, n_agents, -1), binary.to(self.dense.dtype)], 2).view(batch_size, -1)
 
 
 class ReplayBuffer:
@@ -101,7 +102,6 @@ class ReplayBuffer:
         self.latest_next_obs = np.zeros((num_envs, self.joint_obs_size), dtype=np.float32)  # packed when sampled
         self.final_obs = {}  # row -> packed real last observation of an episode that ended there
         self.has_final_obs = np.zeros(capacity, dtype=bool)
-        keep_freed_memory()  # the batches and the update's tensors are made and freed at every update
 
     @classmethod
     def for_envs(cls, capacity: int, envs, device: str | torch.device) -> "ReplayBuffer":
@@ -192,7 +192,7 @@ def encoder_inputs(joint_obs: torch.Tensor | StoredObservations, obs_slices: Seq
         side = encoder.seen_side
         units = joint_obs.dense.unflatten(1, (n_agents, encoder.n_features)).transpose(0, 1)  # (n, B, F), a view
         images = joint_obs.binary[:, :, :side, :side].transpose(0, 1)  # (n, B, H, W, C), a view
-        images = images.to(torch.float32, memory_format=torch.contiguous_format)  # one pass: the view made floats
+        images = images.to(units.dtype, memory_format=torch.contiguous_format)  # one pass: the view made floats
     else:
         units, images = encoder.split(joint_obs.reshape(-1, joint_obs.shape[1] // n_agents))  # (B * n) rows, views
         units, images = units.unflatten(0, (-1, n_agents)).transpose(0, 1), images.unflatten(0, (-1, n_agents))

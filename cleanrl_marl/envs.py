@@ -52,9 +52,10 @@ class EnvSpec:
     """default episode length (passed as ``max_cycles``); None keeps the env's own"""
     batched: str | None = None
     """the task's name in ``cleanrl_marl.batched_mpe``, when a batched numpy backend exists"""
-    action_mask: bool = False
-    """whether ``parallel_env(apply_action_mask=True)`` applies an action mask (the env reports what it
-    carried out in ``infos[agent]["executed_action"]``)"""
+    action_mask: bool | None = None
+    """None: the env has no action mask; else it has one (``parallel_env(apply_action_mask=True)`` applies it, and
+    the env reports what it carried out in ``infos[agent]["executed_action"]``), and this says whether it is
+    applied by default (``make_env``'s and the scripts' ``--action-mask`` default)"""
     scenario_files: bool = False
     """whether ``parallel_env(scenario=path)`` takes a scenario workbook (``--scenario``)"""
     opponents: bool = False
@@ -63,6 +64,15 @@ class EnvSpec:
     """the algorithm scripts' ``Args`` defaults that differ for this env (``--help`` shows them)"""
     algorithm_defaults: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """one algorithm's own ``Args`` defaults that differ for this env, by script name (over ``train_defaults``)"""
+
+    def episode_length(self, max_cycles: int | None = None) -> int | None:
+        """The episode length of envs made with ``--max-cycles`` ``max_cycles`` (None: not given): it, else the
+        spec's; None: the env's own."""
+        return max_cycles or self.max_cycles
+
+    def applies_action_mask(self, action_mask: bool | None = None) -> bool:
+        """Whether envs made with ``--action-mask`` ``action_mask`` (None: not given) apply the env's mask."""
+        return self.action_mask is not None and (self.action_mask if action_mask is None else action_mask)
 
 
 # Tank (paper Sec. 6.2): lr 5e-4, gamma 0.95, batch 512, 2x128 heads, 120,000 steps, 20 evaluation
@@ -73,11 +83,11 @@ TANK_TRAIN_DEFAULTS = {
     "batch_size": 512, "hidden_dim": 128, "buffer_size": 120_000, "learning_starts": 5_000,
     "train_frequency": 30, "exploration_noise": 0.3, "eval_interval": 5_000, "eval_episodes": 20,
     "actor_regularization": 1e-3, "torch_threads": 2,
-    # the critics learn what a move into a wall does only if they see that move: with the paper's
-    # mask (--action-mask) they see the masked action, the actor's push into the wall is unknown
-    # to them, and the deterministic team stands at walls (docs/matd3.md#tank)
-    "action_mask": False,
 }
+# the tank ids' action mask is off by default: the critics learn what a move into a wall does only if they
+# see that move; with the paper's mask (--action-mask) they see the masked action, the actor's push into the
+# wall is unknown to them, and the deterministic team stands at walls (docs/matd3.md#tank)
+TANK_ACTION_MASK = False
 
 REGISTRY: dict[str, EnvSpec] = {
     "simple_spread": EnvSpec(
@@ -89,7 +99,7 @@ REGISTRY: dict[str, EnvSpec] = {
         batched="simple_speaker_listener",
     ),
     "tank_scoring": EnvSpec(
-        "tank.scoring_v0", action_mask=True, scenario_files=True,
+        "tank.scoring_v0", action_mask=TANK_ACTION_MASK, scenario_files=True,
         train_defaults=TANK_TRAIN_DEFAULTS,
         # M2ATD3's weight of the clipped double Q: the paper chose 0.5 on MPE (Fig. 7) and gives none for
         # the tank task; 0.8 (of Fig. 7's grid) was chosen by measurement here (docs/m2atd3.md#tank)
@@ -97,7 +107,7 @@ REGISTRY: dict[str, EnvSpec] = {
     ),
     "tank_battle": EnvSpec(
         # blue's tanks numbered from its own side, as a frozen team driving blue (--opponent pool:DIR) sees them
-        "tank.battle_v0", {"mirror_blue": True}, action_mask=True, scenario_files=True, opponents=True,
+        "tank.battle_v0", {"mirror_blue": True}, action_mask=TANK_ACTION_MASK, scenario_files=True, opponents=True,
         train_defaults=TANK_TRAIN_DEFAULTS,
     ),
 }
@@ -116,25 +126,37 @@ def env_spec(env_id: str) -> EnvSpec:
     )
 
 
-def train_defaults(argv: list[str], algorithm: str = "") -> dict[str, Any]:
-    """The ``Args`` defaults of the env that ``--env`` names in ``argv`` for the script ``algorithm``
-    (``EnvSpec.train_defaults``, and over them ``EnvSpec.algorithm_defaults[algorithm]``).
-
-    The scripts call ``tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:], "matd3")))``, so
-    ``--env tank_scoring`` starts from the paper's tank settings, ``--help`` shows the effective
-    values, and flags given on the command line still win. An unknown id gives no defaults here
-    (``make_env`` reports it).
-    """
+def env_flag(argv: list[str]) -> str | None:
+    """The env id that ``--env ID`` or ``--env=ID`` names in ``argv`` (the last one, as the parser takes), or None."""
     env_id = None
     for i, token in enumerate(argv):
         if token == "--env" and i + 1 < len(argv):
             env_id = argv[i + 1]
         elif token.startswith("--env="):
             env_id = token.split("=", 1)[1]
+    return env_id
+
+
+def env_defaults(env_id: str | None, algorithm: str = "") -> dict[str, Any]:
+    """The ``Args`` defaults of ``env_id`` for the script ``algorithm`` (its action mask's default,
+    ``EnvSpec.train_defaults``, and over them ``EnvSpec.algorithm_defaults[algorithm]``); none for an id outside
+    the registry.
+
+    The scripts parse with ``cleanrl_marl.cli.parse_args``, which starts ``Args`` from the defaults of the
+    ``--env`` given, so ``--env tank_scoring`` starts from the paper's tank settings, ``--help`` shows the
+    effective values, and flags given on the command line still win.
+    """
     if env_id not in REGISTRY:
         return {}
     spec = REGISTRY[env_id]
-    return {**spec.train_defaults, **spec.algorithm_defaults.get(algorithm, {})}
+    mask = {} if spec.action_mask is None else {"action_mask": spec.action_mask}
+    return {**mask, **spec.train_defaults, **spec.algorithm_defaults.get(algorithm, {})}
+
+
+def train_defaults(argv: list[str], algorithm: str = "") -> dict[str, Any]:
+    """:func:`env_defaults` of the env that ``--env`` names in ``argv`` (an unknown id: none here; ``cleanrl_marl.cli``
+    reports it)."""
+    return env_defaults(env_flag(argv), algorithm)
 
 
 @dataclass
@@ -458,7 +480,7 @@ def make_env(
     mpe_backend: str = "batched",
     max_cycles: int | None = None,
     scenario: str | None = None,
-    action_mask: bool = True,
+    action_mask: bool | None = None,
     opponent: str | None = None,
     own_checkpoints: str | None = None,
     **env_kwargs: Any,
@@ -474,12 +496,13 @@ def make_env(
             equal to mpe2) or "mpe2" (mpe2's own PettingZoo env); other ids ignore it.
         max_cycles: episode length; ``None`` keeps the spec's (25 for the MPE tasks) or the env's own.
         scenario: a scenario workbook, for ids that take one (tank).
-        action_mask: for ids with an action mask (tank), apply it (the paper's mask); actions the
-            mask changed come back in ``infos["executed_actions"]``.
+        action_mask: for ids with an action mask (tank), whether to apply it (the paper's mask); None: the
+            spec's default (``EnvSpec.action_mask``); ids without one ignore it. Actions the mask changed come
+            back in ``infos["executed_actions"]``.
         opponent: for ids with an opponent team (tank_battle), who drives it: ``bot:easy``, ``bot:hard``,
             ``pool:DIR`` (frozen checkpoints), or several separated by commas, taken by the copies in
             turn, or a curriculum of such stages (``"bot:easy bot:hard@60000"``,
-            :mod:`cleanrl_marl.opponents`); ``None`` keeps the env's own (the easy bot).
+            :mod:`cleanrl_marl.opponents`); ``None`` keeps the env's own (the task's bot, ``tank.tasks``).
         own_checkpoints: the folder that ``pool:self`` names (a training run's own checkpoints).
         env_kwargs: passed to the task's ``parallel_env`` (or to the batched task).
     """
@@ -494,7 +517,7 @@ def make_env(
         if not spec.scenario_files:
             raise ValueError(f"env {env_id!r} takes no scenario workbook (--scenario is for the tank ids)")
         env_kwargs["scenario"] = scenario
-    max_cycles = max_cycles or spec.max_cycles
+    max_cycles = spec.episode_length(max_cycles)
     if spec.batched and mpe_backend == "batched":
         task_kwargs = {k: v for k, v in {**spec.kwargs, **env_kwargs}.items() if k != "continuous_actions"}
         backend: Backend = BatchedMPEBackend(spec.batched, num_envs, max_cycles, task_kwargs)
@@ -503,7 +526,7 @@ def make_env(
         kwargs = {**spec.kwargs, **env_kwargs}
         if max_cycles is not None:
             kwargs["max_cycles"] = max_cycles
-        if spec.action_mask and action_mask:
+        if spec.applies_action_mask(action_mask):
             kwargs["apply_action_mask"] = True
         makers = [lambda: module.parallel_env(**kwargs)]
         if opponent is not None:

@@ -1,56 +1,24 @@
-"""Roll out a deterministic policy, and save / load checkpoints without running foreign code.
+"""Roll out a deterministic policy: the scripts' periodic evaluations and GIFs, and a checkpoint's evaluation.
 
     python -m cleanrl_marl.evaluation runs/simple_spread__matd3__1__1700000000/matd3.cleanrl_model --episodes 20
 
-The algorithm scripts use :func:`rollout` for their evaluations and :func:`save_checkpoint` for
-``--save-model``; everything that reads a checkpoint (this module's CLI, the tank play tool,
-the Q-bias tool) uses :func:`load_checkpoint`. No library module imports a script.
-
-A checkpoint is a ``torch.save`` of plain values only, loaded with ``torch.load(weights_only=True)``:
-
-- ``format``, ``algorithm``, ``args`` (the run's arguments), ``agents``, ``observation_sizes``,
-  ``action_sizes``;
-- ``state_dicts``: the script's networks by name (``actors`` is a list, one per agent), to resume
-  or inspect training;
-- ``actor_programs``: one ``torch.export`` program per agent (bytes) mapping a batch of the
-  agent's observations to actions in [-1, 1], and ``critic_1_program``: every agent's first
-  critic, ``(joint_obs (B, J), joint_actions (n_agents, B, A)) -> (n_agents, B)``. Programs are
-  graphs of tensor operations, not pickled code, so a shared checkpoint runs nothing but them,
-  and a script whose networks were edited still loads.
+The algorithm scripts use :class:`Evaluation` for their evaluations and :func:`save_video` for
+``--capture-video``; this module's CLI plays a checkpoint (:mod:`cleanrl_marl.checkpoints` owns their
+format) in the env it was trained on (:func:`make_eval_env`). No library module imports a script.
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
-import io
-import os
-import pickle
-from dataclasses import dataclass
+import sys
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
 
+from cleanrl_marl.checkpoints import Checkpoint, CheckpointError, Policy, load_checkpoint, run_env_options
 from cleanrl_marl.envs import EpisodeStats, VecEnv, env_spec, make_env
-
-CHECKPOINT_FORMAT = 1
-REQUIRED_KEYS = ("format", "algorithm", "args", "agents", "observation_sizes", "action_sizes",
-                 "state_dicts", "actor_programs", "critic_1_program")
-Policy = Callable[[list[np.ndarray]], list[np.ndarray]]
-"""Per-agent observation arrays (num_envs, obs_i) -> per-agent actions (num_envs, act_i) in [-1, 1]."""
-
-
-def policy_from_actors(actors: Sequence[Callable], device: str | torch.device = "cpu") -> Policy:
-    """The deterministic joint policy of per-agent actors (modules or loaded programs)."""
-
-    def policy(observations: list[np.ndarray]) -> list[np.ndarray]:
-        with torch.no_grad():
-            return [actor(torch.as_tensor(obs, dtype=torch.float32, device=device)).cpu().numpy()
-                    for actor, obs in zip(actors, observations)]
-
-    return policy
 
 
 def with_noise(policy: Policy, std: float, rng: np.random.Generator) -> Policy:
@@ -96,19 +64,48 @@ def rollout(policy: Policy, envs: VecEnv, seed: int | None = None,
     return EpisodeStats(np.array(team_return), np.stack(agent_returns), np.array(length), list(outcomes))
 
 
+def outcome_counts(outcomes: Sequence[Any]) -> dict[str, int] | None:
+    """How many episodes red ``won``, ``drawn`` and ``lost`` (and left ``undecided``: none has won when red's
+    last tank is gone before the game is decided), from the tank battle outcomes of :class:`EpisodeStats`;
+    None where the env reports no winner (scoring, MPE)."""
+    winners = [None if outcome is None else outcome.get("winner") for outcome in outcomes]
+    if not any(winner is not None for winner in winners):
+        return None
+    return {"won": winners.count("red"), "drawn": winners.count("draw"), "lost": winners.count("blue"),
+            "undecided": winners.count(None)}
+
+
 def outcome_rates(outcomes: Sequence[Any]) -> dict[str, float] | None:
     """The shares of episodes that red won, drew and lost (``win_rate``, ``draw_rate``, ``loss_rate``), from
     the tank battle outcomes of :class:`EpisodeStats`; None where the env reports no winner (scoring, MPE)."""
-    winners = [outcome.get("winner") for outcome in outcomes if outcome is not None]
-    if not any(winner is not None for winner in winners):
+    counts = outcome_counts(outcomes)
+    if counts is None:
         return None
     n = len(outcomes)
-    return {"win_rate": winners.count("red") / n, "draw_rate": winners.count("draw") / n,
-            "loss_rate": winners.count("blue") / n}
+    return {"win_rate": counts["won"] / n, "draw_rate": counts["drawn"] / n, "loss_rate": counts["lost"] / n}
+
+
+def outcomes_text(outcomes: Sequence[Any]) -> str | None:
+    """``won 7 / drawn 2 / lost 1`` (``/ undecided 1`` where any was) of :func:`outcome_counts`; None without winners."""
+    counts = outcome_counts(outcomes)
+    if counts is None:
+        return None
+    return " / ".join(f"{key} {n}" for key, n in counts.items() if n or key != "undecided")
+
+
+def evaluation_line(global_step: int, stats: EpisodeStats, played: dict[str | None, EpisodeStats]) -> str:
+    """The terminal line of an evaluation, as CleanRL prints its episodes: ``global_step=5000,
+    eval/episodic_return=-1.23`` and, against each opponent ``played`` (training opponent first), ``vs bot:easy
+    won 7 / drawn 2 / lost 1``."""
+    parts = [f"global_step={global_step}", f"eval/episodic_return={stats.team_return.mean():.2f}"]
+    parts += [f"vs {opponent} {text}" for opponent, opponent_stats in played.items()
+              if (text := outcomes_text(opponent_stats.outcomes)) is not None]
+    return ", ".join(parts)
 
 
 class Evaluation:
-    """The scripts' periodic evaluation of the deterministic policy, logged to TensorBoard.
+    """The scripts' periodic evaluation of the deterministic policy, logged to TensorBoard and printed as one
+    terminal line (:func:`evaluation_line`).
 
     ``eval/episodic_return``: the mean team return of ``episodes`` episodes (one per env copy) of the
     training env, from the same start states at every evaluation (``seed``), so evaluations compare
@@ -125,13 +122,14 @@ class Evaluation:
         if env_spec(env_id).opponents:
             from cleanrl_marl.opponents import BOT_OPPONENTS, DEFAULT_OPPONENT, parse_schedule  # tank ids only
 
-            schedule = parse_schedule(env_options.get("opponent") or DEFAULT_OPPONENT)
+            opponent = env_options.get("opponent")
+            schedule = parse_schedule(DEFAULT_OPPONENT if opponent is None else opponent)
             self.stages, self.bots = [(stage.start, str(stage)) for stage in schedule], BOT_OPPONENTS
         self.envs: dict[str | None, VecEnv] = {}  # by opponent
 
     def _envs(self, opponent: str | None) -> VecEnv:
         if opponent not in self.envs:
-            options = {**self.env_options, "opponent": opponent} if opponent else self.env_options
+            options = self.env_options if opponent is None else {**self.env_options, "opponent": opponent}
             self.envs[opponent] = make_env(self.env_id, self.episodes, **options)
         return self.envs[opponent]
 
@@ -141,9 +139,12 @@ class Evaluation:
         stats = rollout(policy, self._envs(opponent), seed=self.seed)
         writer.add_scalar("eval/episodic_return", stats.team_return.mean(), global_step)
         self._log_outcomes(writer, "eval", stats, global_step)
+        played = {opponent: stats}
         for bot in self.bots:
             bot_stats = stats if bot == opponent else rollout(policy, self._envs(bot), seed=self.seed)
             self._log_outcomes(writer, f"eval/{bot.replace(':', '_')}", bot_stats, global_step)
+            played[bot] = bot_stats
+        print(evaluation_line(global_step, stats, played), flush=True)
         return stats
 
     @staticmethod
@@ -174,109 +175,29 @@ def save_video(frames: Sequence[np.ndarray], path: str | Path, writer: Any = Non
         writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), global_step)
 
 
-def _exported(module: torch.nn.Module, example_inputs: tuple, batch_dims: Sequence[int]) -> bytes:
-    """``module`` as a ``torch.export`` program with a dynamic batch size, serialised to bytes."""
-    module = copy.deepcopy(module).cpu().eval()
-    example_inputs = tuple(x.cpu() for x in example_inputs)
-    batch = torch.export.Dim("batch", min=1, max=1 << 24)
-    dynamic = tuple({dim: batch} for dim in batch_dims)
-    program = torch.export.export(module, example_inputs, dynamic_shapes=dynamic)
-    buffer = io.BytesIO()
-    torch.export.save(program, buffer)
-    return buffer.getvalue()
-
-
-def save_checkpoint(path: str | Path, algorithm: str, args: Any, envs: VecEnv, actors: Sequence[torch.nn.Module],
-                    critic_1: torch.nn.Module, state_dicts: dict[str, Any]) -> None:
-    """Write a checkpoint (see the module docstring), making its folder where needed. ``args`` is the script's ``Args``."""
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    example_batch = 4  # any size above 1: a size-1 example would be specialised by the export
-    actor_programs = [
-        _exported(actor, (torch.zeros(example_batch, size),), [0]) for actor, size in zip(actors, envs.observation_sizes)
-    ]
-    critic_inputs = (torch.zeros(example_batch, sum(envs.observation_sizes)),
-                     torch.zeros(envs.num_agents, example_batch, sum(envs.action_sizes)))
-    partial = Path(f"{path}.partial")  # written whole, then renamed: a pool reading the folder never sees half a file
-    torch.save({
-        "format": CHECKPOINT_FORMAT, "algorithm": algorithm, "args": dict(vars(args)), "agents": list(envs.agents),
-        "observation_sizes": list(envs.observation_sizes), "action_sizes": list(envs.action_sizes),
-        "state_dicts": {name: _to_cpu(value) for name, value in state_dicts.items()},
-        "actor_programs": actor_programs, "critic_1_program": _exported(critic_1, critic_inputs, [0, 1]),
-    }, partial)
-    os.replace(partial, path)
-
-
-def _to_cpu(value: Any) -> Any:
-    if isinstance(value, torch.Tensor):
-        return value.cpu()
-    if isinstance(value, dict):
-        return {key: _to_cpu(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_to_cpu(item) for item in value]
-    return value
-
-
-@dataclass
-class Checkpoint:
-    """A loaded checkpoint: its plain values, the actors and every agent's first critic (on CPU)."""
-
-    info: dict[str, Any]
-    actors: list[Callable[[torch.Tensor], torch.Tensor]]
-    critic_1: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
-
-    @property
-    def args(self) -> dict[str, Any]:
-        return self.info["args"]
-
-    @property
-    def agents(self) -> list[str]:
-        return list(self.info["agents"])
-
-    def policy(self) -> Policy:
-        return policy_from_actors(self.actors)
-
-
 INFERENCE_THREADS = 1
-"""torch threads of the commands that only play a checkpoint (evaluation, play, the benchmark tools): their
-batches of a few observations gain little from a second thread (20 tank episodes on an idle 2-core machine:
-9.4 s with 2, 10.1 s with 1), and with the cores busy, as beside a training run, two threads that wait for
-each other take ten times as long (182 s against 18 s beside two training runs; docs/tank.md#opponents-self-play)."""
-
-
-def load_checkpoint(path: str | Path) -> Checkpoint:
-    """Read a checkpoint written by ``--save-model``; refuse files that carry pickled objects."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        info = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as error:
-        raise ValueError(
-            f"{path}: refused: the file holds pickled Python objects, not only plain values and tensors, so "
-            f"loading it could run code it carries. cleanrl-marl checkpoints never do; this one was not written "
-            f"by --save-model (or by an older version). Details: {str(error).splitlines()[-1]}"
-        ) from None
-    if not isinstance(info, dict) or any(key not in info for key in REQUIRED_KEYS):
-        missing = [key for key in REQUIRED_KEYS if not isinstance(info, dict) or key not in info]
-        raise ValueError(f"{path} is not a cleanrl-marl checkpoint: missing keys {missing}")
-    if info["format"] != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path}: checkpoint format {info['format']!r}, this version reads {CHECKPOINT_FORMAT}")
-
-    def program(data: bytes):
-        return torch.export.load(io.BytesIO(data)).module()
-
-    return Checkpoint(info, [program(data) for data in info["actor_programs"]], program(info["critic_1_program"]))
+"""torch threads of the commands that only play a checkpoint (evaluation, play, the benchmark tools): their batches
+of a few observations gain little from a second thread, and beside a training run, with the cores busy, threads
+that wait for each other are far slower (docs/tank.md#opponents-self-play)."""
 
 
 def make_eval_env(checkpoint: Checkpoint, num_envs: int, env_id: str | None = None, **env_kwargs: Any) -> VecEnv:
-    """Envs like the checkpoint's training envs (id, reward mode, episode length, scenario, mask)."""
-    run_args = checkpoint.args
-    options = {"reward_mode": run_args.get("reward_mode"), "mpe_backend": run_args.get("mpe_backend", "batched"),
-               "max_cycles": run_args.get("max_cycles"), "scenario": run_args.get("scenario"),
-               "action_mask": run_args.get("action_mask", True)}
-    envs = make_env(env_id or run_args["env"], num_envs, **{**options, **env_kwargs})
-    if envs.agents != checkpoint.agents:
-        raise ValueError(f"checkpoint agents {checkpoint.agents} do not match the env's agents {envs.agents}")
+    """Envs like the checkpoint's training envs (:func:`~cleanrl_marl.checkpoints.run_env_options`: reward mode,
+    episode length, scenario, action mask), ``env_kwargs`` over them, against the env's own opponent unless
+    ``env_kwargs`` names one (a training opponent is a curriculum: :func:`evaluate_checkpoint` chooses).
+
+    A checkpoint that does not fit them (its scenario gone, or changed to other sizes) raises
+    :class:`~cleanrl_marl.checkpoints.CheckpointError` before its actors see an observation."""
+    options = {**run_env_options(checkpoint.args), "opponent": None, **env_kwargs}
+    scenario = options.get("scenario") if "scenario" in env_kwargs else checkpoint.training_scenario()
+    env_id = env_id or checkpoint.env_id
+    envs = make_env(env_id, num_envs, **options)
+    try:
+        checkpoint.check_fits(f"the env {env_id}" + (f" of {scenario}" if isinstance(scenario, (str, Path)) else ""),
+                              envs.observation_sizes, envs.action_sizes, envs.agents)
+    except CheckpointError:
+        envs.close()
+        raise
     return envs
 
 
@@ -284,28 +205,78 @@ def evaluate_checkpoint(path: str | Path, eval_episodes: int = 10, seed: int = 0
                         env_id: str | None = None, noise: float = 0.0, opponent: str | None = None) -> EpisodeStats:
     """Run the checkpoint's deterministic policy for ``eval_episodes`` episodes (one per env copy);
     with ``noise`` > 0, with Gaussian noise of that standard deviation on its actions (:func:`with_noise`);
-    on tank battle against ``opponent`` (``bot:easy``, ``bot:hard``, ``pool:DIR``, or a checkpoint file:
-    that team drives blue; default the checkpoint's training opponent, of a curriculum its last stage
-    without ``pool:self``)."""
+    on tank battle against ``opponent`` (``bot:easy``, ``bot:hard``, ``pool:DIR``, several comma-separated, or a
+    checkpoint file: that team drives blue), by default the checkpoint's training opponent (of a curriculum its
+    last stage without ``pool:self``). An evaluation plays one opponent: a curriculum in ``opponent`` is an error."""
     if eval_episodes <= 0:
         raise ValueError(f"eval_episodes must be positive, got {eval_episodes}")
     checkpoint = load_checkpoint(path)
     policy = checkpoint.policy()
     if noise:
         policy = with_noise(policy, noise, np.random.default_rng(seed))
-    if opponent is None and checkpoint.args.get("opponent"):
-        from cleanrl_marl.opponents import last_stage  # tank ids only: tank is there
-
-        opponent = last_stage(checkpoint.args["opponent"])
-    if opponent is not None and opponent.endswith(".cleanrl_model"):  # one frozen team: a pool of one
-        if not Path(opponent).is_file():
-            raise FileNotFoundError(f"--opponent {opponent}: no checkpoint there")
-        opponent = f"pool:{opponent}"
-    envs = make_eval_env(checkpoint, eval_episodes, env_id, **({"opponent": opponent} if opponent else {}))
+    if opponent is not None:  # an env without an opponent team refuses it in make_env
+        one_stage = _one_stage(opponent) if env_spec(env_id or checkpoint.env_id).opponents else opponent
+        envs = make_eval_env(checkpoint, eval_episodes, env_id, opponent=one_stage)
+    elif checkpoint.args.get("opponent") is not None:
+        envs = _against_training_opponent(checkpoint, eval_episodes, env_id)
+    else:
+        envs = make_eval_env(checkpoint, eval_episodes, env_id)
     try:
         return rollout(policy, envs, seed=seed)
     finally:
         envs.close()
+
+
+def _one_stage(opponent: str) -> str:
+    """A tank battle ``--opponent`` of an evaluation, as make_env reads it: a checkpoint file is a pool of one; a
+    curriculum, of which an evaluation would play the first stage only, is refused."""
+    from cleanrl_marl.opponents import OpponentError, parse_schedule  # tank battle: tank is there
+
+    if opponent.endswith(".cleanrl_model"):  # one frozen team: a pool of one
+        if not Path(opponent).is_file():
+            raise FileNotFoundError(f"--opponent {opponent}: no checkpoint there")
+        return f"pool:{opponent}"
+    stages = parse_schedule(opponent)
+    if len(stages) > 1:
+        raise OpponentError(opponent, f"a curriculum (stages separated by spaces) is for training; an evaluation "
+                                      f"plays one opponent: give one stage, e.g. {str(stages[-1])!r}")
+    return opponent
+
+
+def _against_training_opponent(checkpoint: Checkpoint, num_envs: int, env_id: str | None) -> VecEnv:
+    """Envs against the opponent the checkpoint was trained against last (:func:`~cleanrl_marl.opponents.last_stage`;
+    none left: the env's own); one that cannot be played is reported as the checkpoint's, not as a flag's."""
+    from cleanrl_marl.opponents import OpponentError  # a training opponent: tank battle, tank is there
+
+    try:
+        opponent = training_opponent(checkpoint)
+        return make_eval_env(checkpoint, num_envs, env_id, **({} if opponent is None else {"opponent": opponent}))
+    except OpponentError as error:
+        raise CheckpointError(checkpoint.path, f"its training opponent {error.value!r} cannot be played here: "
+                                               f"{error.problem}; choose one with --opponent") from None
+
+
+def training_opponent(checkpoint: Checkpoint) -> str | None:
+    """The opponent a checkpoint was trained against last, as an ``--opponent`` value (its curriculum's last stage
+    without ``pool:self``, :func:`~cleanrl_marl.opponents.last_stage`); None where it names none (the env's own)."""
+    if checkpoint.args.get("opponent") is None:
+        return None
+    from cleanrl_marl.opponents import last_stage  # a training opponent: tank battle, tank is there
+
+    return last_stage(checkpoint.args["opponent"])
+
+
+def sides_line(checkpoint_path: str | Path, opponent: str | None, outcomes: Sequence[Any]) -> str | None:
+    """``checkpoint (red) vs bot:hard (blue): won 9 / drawn 1 / lost 0``: who played which side of an evaluation
+    against ``opponent`` (None: the checkpoint's training opponent, else the env's own bot), and how it went;
+    None where the env reports no winner."""
+    text = outcomes_text(outcomes)
+    if text is None:
+        return None
+    from cleanrl_marl.opponents import CONTROLLED_TEAM, DEFAULT_OPPONENT, OPPONENT_TEAM  # tank battle: tank is there
+
+    opponent = opponent or training_opponent(load_checkpoint(checkpoint_path)) or DEFAULT_OPPONENT
+    return f"checkpoint ({CONTROLLED_TEAM}) vs {opponent} ({OPPONENT_TEAM}): {text}"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -315,8 +286,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the evaluation envs")
     parser.add_argument("--noise", type=float, default=0.0,
                         help="standard deviation of Gaussian noise on the actions (0: the deterministic policy)")
-    parser.add_argument("--opponent", help="tank battle: who drives blue: bot:easy, bot:hard, pool:DIR or a "
-                        "checkpoint file (default: the checkpoint's training opponent)")
+    parser.add_argument("--opponent", help="tank battle: who drives blue: bot:easy, bot:hard, pool:DIR, several "
+                        "comma-separated, or a checkpoint file (default: the checkpoint's training opponent, of a "
+                        "curriculum its last stage)")
     parser.add_argument("--torch-threads", type=int, default=INFERENCE_THREADS,
                         help=f"torch threads of the policy (default {INFERENCE_THREADS}: fast beside a training run)")
     args = parser.parse_args(argv)
@@ -326,15 +298,14 @@ def main(argv: list[str] | None = None) -> None:
     try:
         episodes = evaluate_checkpoint(args.checkpoint, args.episodes, args.seed, noise=args.noise,
                                        opponent=args.opponent)
-    except (FileNotFoundError, ValueError) as error:
-        parser.error(str(error))
+    except (FileNotFoundError, ValueError) as error:  # a file, or a value, that cannot be played: one line
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)
     returns = episodes.team_return
     print(f"{len(returns)} episodes: mean team return {np.mean(returns):.2f} +- {np.std(returns):.2f} (std)")
-    winners = [outcome["winner"] for outcome in episodes.outcomes if outcome is not None]
-    if any(winner is not None for winner in winners):  # tank battle: who won each episode
-        counts = {name: winners.count(name) for name in sorted({w for w in winners if w is not None})}
-        print("outcomes: " + ", ".join(f"{name} {count}" for name, count in counts.items())
-              + f" (of {len(winners)} episodes)")
+    sides = sides_line(args.checkpoint, args.opponent, episodes.outcomes)
+    if sides is not None:  # tank battle
+        print(sides)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,6 @@
 """MATD3: multi-agent TD3 (Ackermann et al. 2019), centralised twin critics, decentralised actors."""
 import os
 import random
-import sys
 import time
 from dataclasses import dataclass
 from typing import Optional
@@ -11,12 +10,13 @@ import numpy as np
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
-import tyro
 
-from cleanrl_marl.buffers import ReplayBuffer, encoder_inputs, slices_of
-from cleanrl_marl.envs import make_env, train_defaults
-from cleanrl_marl.evaluation import Evaluation, policy_from_actors, save_checkpoint
-from cleanrl_marl.training import Every, RunLog, check_args, torch_device
+from cleanrl_marl.buffers import ReplayBuffer, encoder_inputs, keep_freed_memory, slices_of
+from cleanrl_marl.checkpoints import policy_from_actors, run_env_options, save_checkpoint
+from cleanrl_marl.cli import parse_args
+from cleanrl_marl.envs import make_env
+from cleanrl_marl.evaluation import Evaluation
+from cleanrl_marl.training import Every, RunLog, torch_device
 
 
 @dataclass
@@ -28,7 +28,7 @@ class Args:
     torch_deterministic: bool = True
     """if toggled, `torch.backends.cudnn.deterministic=True`"""
     torch_threads: int = 1
-    """number of CPU threads torch may use (2 cores: 1 is fastest for the MPE networks, 2 for tank's encoders)"""
+    """number of CPU threads torch may use; the env may set its default (tank's encoders gain from a second thread)"""
     cuda: bool = False
     """if toggled, the networks and the updates run on the CUDA device (the replay buffer stays in host memory); an error where there is none"""
     save_model: bool = False
@@ -49,10 +49,10 @@ class Args:
     """episode length; default: the env's own (25 for the MPE tasks, the scenario's for tank)"""
     scenario: Optional[str] = None
     """tank ids: a scenario workbook (.xlsx) to train on instead of the shipped map (docs/tank.md)"""
-    action_mask: bool = True
-    """tank ids: apply the paper's action mask (no move into walls); the buffer stores the executed action"""
+    action_mask: bool = False
+    """tank ids: apply the paper's action mask (no move into walls; the buffer stores the executed action); the env sets the default (docs/envs.md)"""
     opponent: Optional[str] = None
-    """tank_battle: who drives blue: `bot:easy` (default), `bot:hard`, `pool:DIR` (frozen checkpoints), several comma-separated (a mix), or a curriculum `"bot:easy bot:hard@60000 pool:self@120000"` (from env steps; `pool:self`: this run's checkpoints) (docs/tank.md)"""
+    """tank_battle: who drives blue: `bot:easy`, `bot:hard`, `pool:DIR` (frozen checkpoints), several comma-separated (a mix), or a curriculum `"bot:easy bot:hard@60000 pool:self@120000"` (from env steps; `pool:self`: this run's checkpoints); None: the task's own bot (docs/tank.md)"""
     total_timesteps: int = 1_500_000
     """total env steps of the experiment, summed over the env copies (60,000 episodes of 25 steps)"""
     num_envs: int = 8
@@ -312,10 +312,9 @@ def update(batch, nets: Networks, obs_slices, action_slices, args: Args, update_
 
 
 if __name__ == "__main__":
-    # --env picks the starting defaults (envs.REGISTRY: the env's train_defaults, and this script's own); other flags still win
-    args = tyro.cli(Args, default=Args(**train_defaults(sys.argv[1:], "matd3")))
-    # every script's sizes, intervals and noises (training.check_args), and this algorithm's own
-    check_args(args, positive=("policy_frequency",), non_negative=("policy_noise", "noise_clip"))
+    # --env picks the starting defaults (envs.REGISTRY), other flags still win; a bad value is a one-line error
+    # (cli.py); the ranges: every script's (training.check_args) and this algorithm's own
+    args = parse_args(Args, "matd3", positive=("policy_frequency",), non_negative=("policy_noise", "noise_clip"))
     run_name = f"{args.env}__{args.exp_name}__{args.seed}__{int(time.time())}"
     checkpoint_dir = f"runs/{run_name}/checkpoints"  # --checkpoint-interval writes here (--opponent pool:self plays them)
 
@@ -327,11 +326,10 @@ if __name__ == "__main__":
     torch.set_num_threads(args.torch_threads)
     rng = np.random.default_rng(args.seed)
     device = torch_device(args.cuda)  # networks, sampled batches and updates (--cuda without CUDA: an error)
+    keep_freed_memory()  # glibc keeps what each update frees instead of faulting it in again at the next (buffers.py)
 
     # env setup
-    env_options = dict(reward_mode=args.reward_mode, mpe_backend=args.mpe_backend, max_cycles=args.max_cycles,
-                       scenario=args.scenario, action_mask=args.action_mask, opponent=args.opponent,
-                       own_checkpoints=checkpoint_dir)
+    env_options = {**run_env_options(vars(args)), "own_checkpoints": checkpoint_dir}  # what a checkpoint records
     envs = make_env(args.env, args.num_envs, **env_options)
     # one episode per copy, the same start states at every evaluation (seed + 10,000): they compare policies only
     evaluation = Evaluation(args.env, args.eval_episodes, args.seed + 10_000, **env_options)

@@ -1,7 +1,9 @@
 """Who drives the other team of tank battle: a scripted bot, or frozen trained teams (self-play).
 
-    --opponent bot:easy             the env's scripted bot, easy (tank_battle's default)
+    --opponent bot:easy             the env's scripted bot, easy (without --opponent: the task's
+                                    own bot, DEFAULT_OPPONENT, from tank.tasks)
     --opponent bot:hard             the hard bot
+    --opponent bot:rush             the rusher (bot:defend: the defender), bots that play as people do
     --opponent pool:DIR             a team from the checkpoints in DIR, a random one each episode
                                     (pool:FILE.cleanrl_model: always that one)
     --opponent bot:easy,bot:hard    several: the env copies take them in turn (copy k plays the
@@ -14,7 +16,7 @@
 The learning team is red. A pool opponent drives blue with the checkpoints' actors and shows
 blue the map upside down (tank's ``mirror_blue``), so a team trained as red plays blue on the
 mirrored battle map. A pool reads only weights-only cleanrl-marl checkpoints
-(:func:`cleanrl_marl.evaluation.load_checkpoint`) and looks at DIR again at every episode start,
+(:func:`cleanrl_marl.checkpoints.load_checkpoint`) and looks at DIR again at every episode start,
 so a run can play against its own past checkpoints (``--checkpoint-interval``) as it writes them.
 In a curriculum each env copy counts its own steps and changes opponent at its first episode start
 after the stage's step; the envs of a stage are made when it begins (``pool:self`` has checkpoints
@@ -31,11 +33,14 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from cleanrl_marl.evaluation import Checkpoint, load_checkpoint
-from tank.bots import DIFFICULTIES
+from cleanrl_marl.flags import close_match
+from cleanrl_marl.checkpoints import Checkpoint, CheckpointError, load_checkpoint
+from tank.bots import DIFFICULTIES, LEVELS
+from tank.tasks import TASKS
 
-BOT_OPPONENTS = tuple(f"bot:{difficulty}" for difficulty in DIFFICULTIES)
-DEFAULT_OPPONENT = "bot:easy"  # who drives blue without --opponent: tank.battle_v0's own bot
+BOT_OPPONENTS = tuple(f"bot:{level}" for level in LEVELS)  # the levels: what every evaluation plays
+NAMED_BOTS = tuple(f"bot:{kind}" for kind in DIFFICULTIES)  # every bot --opponent takes (rush, defend too)
+DEFAULT_OPPONENT = f"bot:{TASKS['battle'].default_opponent}"  # who drives blue without --opponent: the task's own bot
 CONTROLLED_TEAM, OPPONENT_TEAM = "red", "blue"
 OWN_CHECKPOINTS = "self"  # pool:self, the training run's own checkpoints folder
 
@@ -54,9 +59,19 @@ class Opponent:
 SELF_POOL = Opponent("pool", OWN_CHECKPOINTS)
 
 
+class OpponentError(ValueError):
+    """An ``--opponent`` value that cannot be played: ``value`` (the flag's whole value, or the pool in question) and
+    ``problem``; reads ``--opponent VALUE: PROBLEM``. A caller that took the value from elsewhere (a checkpoint's
+    training opponent) can say so, from the same two parts."""
+
+    def __init__(self, value: str, problem: str):
+        self.value, self.problem = value, problem
+        super().__init__(f"--opponent {value!r}: {problem}")
+
+
 def parse_opponents(text: str, flag_value: str | None = None) -> list[Opponent]:
     """The opponents of one stage (comma-separated ``bot:easy``, ``bot:hard``, ``pool:DIR``, ``pool:self``);
-    a bad value raises ``ValueError`` naming the flag (``flag_value``: the whole ``--opponent`` value)."""
+    a bad value raises :class:`OpponentError` (``flag_value``: the whole ``--opponent`` value)."""
     flag_value = text if flag_value is None else flag_value
     opponents = []
     for part in text.split(","):
@@ -65,11 +80,12 @@ def parse_opponents(text: str, flag_value: str | None = None) -> list[Opponent]:
             opponents.append(Opponent(kind, value))
         elif kind == "pool" and value:
             if value != OWN_CHECKPOINTS and not Path(value).exists():
-                raise ValueError(f"--opponent {flag_value!r}: pool folder {value!r} does not exist")
+                raise OpponentError(flag_value, f"pool folder {value!r} does not exist")
             opponents.append(Opponent(kind, value))
         else:
-            raise ValueError(f"--opponent {flag_value!r}: {part.strip()!r} is not one of bot:easy, bot:hard, "
-                             "pool:DIR, pool:self (several separated by commas)")
+            valid = ", ".join([*NAMED_BOTS, "pool:DIR", f"pool:{OWN_CHECKPOINTS}"])
+            raise OpponentError(flag_value, f"unknown opponent {part.strip()!r}"
+                                            f"{close_match(part.strip(), NAMED_BOTS)}; valid: {valid}, several separated by commas")
     return opponents
 
 
@@ -90,18 +106,19 @@ class Stage:
 
 def parse_schedule(text: str) -> list[Stage]:
     """The stages of an ``--opponent`` value: ``OPPONENTS`` (from step 0), then ``OPPONENTS@STEP`` ...,
-    separated by spaces, at increasing steps; a bad value raises ``ValueError`` naming the flag."""
+    separated by spaces, at increasing steps; a bad value raises :class:`OpponentError`."""
+    if not text.strip():
+        raise OpponentError(text, "empty: give bot:easy, bot:hard, pool:DIR or pool:self (or leave the flag out)")
     stages: list[Stage] = []
-    for i, part in enumerate(text.split() or [""]):
+    for i, part in enumerate(text.split()):
         opponents, at, step = part.rpartition("@") if "@" in part else (part, "", "")
         if i == 0 and at:
-            raise ValueError(f"--opponent {text!r}: the first stage starts at step 0; write it without @{step}")
+            raise OpponentError(text, f"the first stage starts at step 0; write it without @{step}")
         if i > 0 and not (at and step.isdigit()):
-            raise ValueError(f"--opponent {text!r}: {part!r}: every later stage needs @STEP (env steps), "
-                             "e.g. bot:hard@60000")
+            raise OpponentError(text, f"{part!r}: every later stage needs @STEP (env steps), e.g. bot:hard@60000")
         stage = Stage(int(step) if at else 0, tuple(parse_opponents(opponents, text)))
         if stages and stage.start <= stages[-1].start:
-            raise ValueError(f"--opponent {text!r}: the stages must start at increasing steps ({part!r})")
+            raise OpponentError(text, f"the stages must start at increasing steps ({part!r})")
         stages.append(stage)
     return stages
 
@@ -113,12 +130,11 @@ def check_schedule(text: str, checkpoint_interval: int, num_envs: int) -> None:
         if not stage.plays_itself:
             continue
         if checkpoint_interval <= 0:
-            raise ValueError(f"--opponent {text!r}: pool:self plays the run's own checkpoints; "
-                             "give --checkpoint-interval")
+            raise OpponentError(text, "pool:self plays the run's own checkpoints; give --checkpoint-interval")
         if stage.start < checkpoint_interval + num_envs:
-            raise ValueError(f"--opponent {text!r}: the pool:self stage starts at step {stage.start}, before the "
-                             f"first checkpoint is written (--checkpoint-interval {checkpoint_interval}); put it "
-                             f"in a later stage, from {checkpoint_interval + num_envs} on (OPPONENTS@STEP)")
+            raise OpponentError(text, f"the pool:self stage starts at step {stage.start}, before the first "
+                                      f"checkpoint is written (--checkpoint-interval {checkpoint_interval}); put it "
+                                      f"in a later stage, from {checkpoint_interval + num_envs} on (OPPONENTS@STEP)")
 
 
 def last_stage(text: str) -> str | None:
@@ -133,18 +149,19 @@ class CheckpointPool:
     (``folder`` may also be one checkpoint file: a pool of one).
 
     ``draw(rng)`` looks at the folder again when its files changed and returns one team's actors,
-    uniformly at random. Each checkpoint must have been trained on ``env_id`` with ``team_size``
-    agents of ``observation_size``: a clear error otherwise, naming the file.
+    uniformly at random. Each checkpoint must have been trained on ``env_id`` with agents of
+    ``observation_sizes`` and ``action_sizes`` (the opponent team's): a :class:`CheckpointError` otherwise,
+    naming the file.
     """
 
-    def __init__(self, folder: str | Path, env_id: str, team_size: int, observation_size: int):
+    def __init__(self, folder: str | Path, env_id: str, observation_sizes: list[int], action_sizes: list[int]):
         self.folder = Path(folder)
-        self.env_id, self.team_size, self.observation_size = env_id, team_size, observation_size
+        self.env_id, self.observation_sizes, self.action_sizes = env_id, observation_sizes, action_sizes
         self._teams: dict[Path, list[Any]] = {}
         self._seen: frozenset[tuple[str, float]] = frozenset()
         self.refresh()
         if not self._teams:
-            raise ValueError(f"--opponent pool:{folder}: no checkpoints (*.cleanrl_model) in {self.folder}")
+            raise OpponentError(f"pool:{folder}", f"no checkpoints (*.cleanrl_model) in {self.folder}")
 
     def refresh(self) -> None:
         """Load the checkpoints that appeared (or changed) since the last look; forget removed ones."""
@@ -157,16 +174,13 @@ class CheckpointPool:
         self._teams = {path: actors for path, actors in self._teams.items() if path in present}
         for name in sorted(new):
             path = Path(name)
-            self._teams[path] = self._checked(path, load_checkpoint(path))
+            self._teams[path] = self._checked(load_checkpoint(path))
 
-    def _checked(self, path: Path, checkpoint: Checkpoint) -> list[Any]:
-        env_id = checkpoint.args.get("env")
-        if env_id != self.env_id:
-            raise ValueError(f"--opponent pool: {path} was trained on {env_id!r}, not {self.env_id!r}")
-        sizes = checkpoint.info["observation_sizes"]
-        if len(sizes) != self.team_size or any(size != self.observation_size for size in sizes):
-            raise ValueError(f"--opponent pool: {path} has {len(sizes)} agents of observation sizes {sizes}; "
-                             f"this env's opponent team is {self.team_size} tanks of {self.observation_size}")
+    def _checked(self, checkpoint: Checkpoint) -> list[Any]:
+        if checkpoint.env_id != self.env_id:
+            raise CheckpointError(checkpoint.path, f"in pool {self.folder}: trained on {checkpoint.env_id!r}, "
+                                                   f"not {self.env_id!r}")
+        checkpoint.check_fits(f"this env's {OPPONENT_TEAM} team", self.observation_sizes, self.action_sizes)
         return checkpoint.actors
 
     def draw(self, rng: np.random.Generator) -> list[Any]:
@@ -289,24 +303,26 @@ def opponent_env_makers(opponent: str, num_envs: int, parallel_env: Any, env_id:
         if folder not in pools:
             probe = parallel_env(**two_teams)
             blue = [agent for agent in probe.possible_agents if agent.startswith(OPPONENT_TEAM + "_")]
-            pools[folder] = CheckpointPool(folder, env_id, len(blue), int(probe.observation_space(blue[0]).shape[0]))
+            pools[folder] = CheckpointPool(folder, env_id, [int(np.prod(probe.observation_space(a).shape)) for a in blue],
+                                           [int(probe.action_space(a).shape[0]) for a in blue])
+            probe.close()
         return pools[folder]
 
-    def maker(opponent: Opponent) -> Callable[[], Any]:
-        if opponent.kind == "bot":
-            return lambda: parallel_env(**kwargs, bot_difficulty=opponent.value)
-        folder = opponent.value
+    def maker(one: Opponent) -> Callable[[], Any]:
+        if one.kind == "bot":
+            return lambda: parallel_env(**kwargs, bot_difficulty=one.value)
+        folder = one.value
         if folder == OWN_CHECKPOINTS:  # loaded when its stage begins: the run writes its checkpoints first
             if own_checkpoints is None:
-                raise ValueError("--opponent pool:self: the run's own checkpoints are known to the training "
-                                 "scripts only; name the folder (pool:DIR)")
+                raise OpponentError(opponent, "pool:self plays the run's own checkpoints, which only a "
+                                                    "training script knows; name the folder (pool:DIR)")
             folder = own_checkpoints
         else:
             pool(folder)  # a folder named on the command line is checked now, not when its stage begins
         return lambda: FrozenOpponentEnv(parallel_env(**two_teams), pool(folder))
 
     stages = parse_schedule(opponent)
-    per_stage = [[maker(opponent) for opponent in stage.opponents] for stage in stages]  # copy k: the (k mod n)-th
+    per_stage = [[maker(one) for one in stage.opponents] for stage in stages]  # copy k: the (k mod n)-th
     if len(stages) == 1:
         return per_stage[0]
     starts = [math.ceil(stage.start / num_envs) for stage in stages]  # in each copy's own steps

@@ -10,11 +10,13 @@
 ``pvai``: you (WASD + SPACE, ``--human-team``, blue by default) against the checkpoint's team in a
 window; without a checkpoint, against the battle team that ships with the project. ``aivai``: the first checkpoint drives red, the second (if given) blue, else the scripted
 bot (``--difficulty``) does. Any other option goes to ``python -m tank.play`` (``--seed``,
-``--record``, ``--fps``, ``--max-steps``, ...). The task and scenario are the checkpoint's, and
+``--record``, ``--fps``, ``--rounds``, ``--max-steps``, ...); pvai is a match of rounds that
+starts paused (ENTER). The task and scenario are the checkpoint's, and
 the paper's action mask is applied when the checkpoint was trained with it.
 
 This is the torch side of the tank play tool: ``tank`` itself never imports torch. A checkpoint's
-actors are loaded with :func:`cleanrl_marl.evaluation.load_checkpoint` (no pickled code runs).
+actors are loaded with :func:`cleanrl_marl.checkpoints.load_checkpoint` (no pickled code runs), and every
+checkpoint is checked against the team it drives before the game starts.
 """
 
 from __future__ import annotations
@@ -27,10 +29,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
-from cleanrl_marl.envs import REGISTRY
-from cleanrl_marl.evaluation import INFERENCE_THREADS, Checkpoint, load_checkpoint
+from cleanrl_marl.checkpoints import Checkpoint, CheckpointError, load_checkpoint, run_env_options
+from cleanrl_marl.envs import REGISTRY, env_spec, make_env
+from cleanrl_marl.evaluation import INFERENCE_THREADS
+from tank.tasks import TASKS, Task
 
-TASKS = {"tank_scoring": "scoring", "tank_battle": "battle"}
 TEAMS = ("red", "blue")
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 # the trained teams that ship with the project (how each was trained and how strong it is: README.md)
@@ -54,11 +57,13 @@ def checkpoint_policy_factory(checkpoint: Checkpoint, name: str = "checkpoint") 
 
     def factory(agent: str, observation_space: Any, action_space: Any) -> Callable[[np.ndarray], np.ndarray]:
         index = int(agent.rsplit("_", 1)[1])
-        if index >= len(checkpoint.actors):
-            raise ValueError(f"{agent}: the checkpoint has {len(checkpoint.actors)} actors ({checkpoint.agents})")
+        if index >= len(checkpoint.agents):
+            raise CheckpointError(checkpoint.path, f"{agent}: the checkpoint has {len(checkpoint.agents)} actors "
+                                                   f"({checkpoint.agents})")
         if observation_space.shape != (checkpoint.info["observation_sizes"][index],):
-            raise ValueError(f"{agent}: observation size {observation_space.shape} differs from the checkpoint's "
-                             f"{checkpoint.info['observation_sizes'][index]}: another scenario?")
+            raise CheckpointError(checkpoint.path, f"{agent}: observation size {observation_space.shape} differs from "
+                                                   f"the checkpoint's {checkpoint.info['observation_sizes'][index]}: "
+                                                   "another scenario?")
         actor = checkpoint.actors[index]
 
         def policy(observation: np.ndarray) -> np.ndarray:
@@ -73,21 +78,48 @@ def checkpoint_policy_factory(checkpoint: Checkpoint, name: str = "checkpoint") 
     return factory
 
 
+def tank_task(env_id: str) -> Task | None:
+    """The tank task (``tank.tasks.TASKS``) whose module makes ``env_id``'s envs, or None."""
+    module = REGISTRY[env_id].module if env_id in REGISTRY else env_id
+    return next((task for task in TASKS.values() if task.module == module), None)
+
+
 def _tank_argv(checkpoint: Checkpoint) -> list[str]:
     """tank.play options that reproduce the checkpoint's training env."""
-    env_id = checkpoint.args["env"]
-    if env_id not in TASKS:
-        raise SystemExit(f"error: the checkpoint was trained on {env_id!r}; play needs one of {sorted(TASKS)}")
-    argv = ["--task", TASKS[env_id]]
-    if checkpoint.args.get("scenario"):
-        argv += ["--scenario", checkpoint.args["scenario"]]
-    if checkpoint.args.get("max_cycles"):
-        argv += ["--max-steps", str(checkpoint.args["max_cycles"])]
-    if checkpoint.args.get("action_mask", True):
+    options = run_env_options(checkpoint.args)
+    argv = ["--task", tank_task(checkpoint.env_id).name]
+    if options.get("scenario"):
+        argv += ["--scenario", options["scenario"]]
+    if options.get("max_cycles"):
+        argv += ["--max-steps", str(options["max_cycles"])]
+    if env_spec(checkpoint.env_id).applies_action_mask(options.get("action_mask")):
         argv.append("--action-mask")
-    if REGISTRY[env_id].kwargs.get("mirror_blue"):  # blue numbered (and, for a policy, seen) as in training
+    if REGISTRY[checkpoint.env_id].kwargs.get("mirror_blue"):  # blue numbered (and, for a policy, seen) as in training
         argv.append("--mirror-blue")
     return argv
+
+
+def check_drivers(drivers: dict[str, Checkpoint]) -> None:
+    """Raise :class:`CheckpointError` unless every checkpoint (by the team it drives) was trained on a tank task,
+    the first one's, with the sizes of its team in the first one's game: before any of them plays."""
+    first = next(iter(drivers.values()))
+    if tank_task(first.env_id) is None:
+        tank_ids = [env_id for env_id in REGISTRY if tank_task(env_id)]
+        raise CheckpointError(first.path, f"trained on {first.env_id!r}; play needs one of {tank_ids}")
+    for checkpoint in drivers.values():
+        if checkpoint.env_id != first.env_id:
+            raise CheckpointError(checkpoint.path, f"trained on {checkpoint.env_id!r}; the game is {first.env_id!r} "
+                                                   f"(of {first.path})")
+    scenario = first.training_scenario()
+    try:
+        envs = make_env(first.env_id, 1, scenario=scenario, controlled_teams=tuple(drivers))
+    except ValueError:  # a scenario, or a team it has no tanks of: tank.play refuses them with its own message
+        return
+    for team, checkpoint in drivers.items():
+        mine = [j for j, agent in enumerate(envs.agents) if agent.startswith(team + "_")]
+        checkpoint.check_fits(f"the {team} team of {scenario or 'the shipped map'}",
+                              [envs.observation_sizes[j] for j in mine], [envs.action_sizes[j] for j in mine])
+    envs.close()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -107,6 +139,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args, tank_options = parser.parse_known_args(argv)
     if args.torch_threads < 1:
         parser.error(f"--torch-threads must be at least 1, got {args.torch_threads}")
+    tank_play.check_record_option(parser, tank_options)  # before the checkpoints load, not after the game
     torch.set_num_threads(args.torch_threads)
     if args.pretrained:
         try:
@@ -120,14 +153,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if len(args.checkpoints) > (1 if args.mode == "pvai" else 2):
         parser.error(f"{args.mode} takes {'one checkpoint' if args.mode == 'pvai' else 'one or two checkpoints'}, "
                      f"got {len(args.checkpoints)}")
-    try:
-        checkpoints = [load_checkpoint(path) for path in args.checkpoints]
-    except (FileNotFoundError, ValueError) as error:
-        parser.error(str(error))
     if args.mode == "pvai":
         mode_argv, teams = ["--mode", "pvb", "--human-team", args.human_team], [TEAMS[1 - TEAMS.index(args.human_team)]]
     else:
-        mode_argv, teams = ["--mode", "bvb"], TEAMS[: len(checkpoints)]
+        mode_argv, teams = ["--mode", "bvb"], TEAMS[: len(args.checkpoints)]
+    try:
+        checkpoints = [load_checkpoint(path) for path in args.checkpoints]
+        check_drivers(dict(zip(teams, checkpoints)))
+    except CheckpointError as error:  # a file that cannot drive its team: one line
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     policy_factories = {
         team: checkpoint_policy_factory(checkpoint, f"{checkpoint.info['algorithm']} {Path(path).name}")
         for team, checkpoint, path in zip(teams, checkpoints, args.checkpoints)

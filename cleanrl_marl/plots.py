@@ -10,7 +10,8 @@
 A summary (cleanrl_marl.summaries: written by cleanrl_marl.runner right after a run succeeds, or by
 ``summarize`` above) holds each logged key of one run binned over env steps. Figures show the mean
 over runs with a shaded 95% t-interval; each claim "A > B" is judged on the runs' final values by
-Welch's t-test or a bootstrap of the difference of means. docs/experiments.md has more.
+Welch's t-test or a bootstrap of the difference of means (the statistics: cleanrl_marl.run_statistics).
+docs/experiments.md has more.
 
 matplotlib and scipy are imported only where a figure or a test needs them (``pip install -e .[plots]``).
 """
@@ -27,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cleanrl_marl.summaries import Curve, RunSummary, as_number, load_summaries, summarize_main
+from cleanrl_marl.run_statistics import CONFIDENCE, TESTS, Band, Verdict, judge_claims, mean_band, mean_ci
+from cleanrl_marl.summaries import RunSummary, as_number, load_summaries, summarize_main
 
-CONFIDENCE = 0.95
 DISPLAY_NAMES = {"maddpg": "MADDPG", "matd3": "MATD3", "m2atd3": "M2ATD3", "mastd3": "MASTD3", "mathd3": "MATHD3"}
 
 
@@ -53,20 +54,6 @@ FINAL_VALUES = {
 }
 
 
-# ---------------------------------------------------------------- statistics
-
-
-def mean_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """The mean and the half-width of its t-interval (nan with fewer than 2 values)."""
-    from scipy import stats
-
-    values = np.asarray(values, dtype=np.float64)
-    if len(values) < 2:
-        return float(values.mean()), float("nan")
-    half_width = stats.t.ppf(0.5 + confidence / 2, len(values) - 1) * values.std(ddof=1) / math.sqrt(len(values))
-    return float(values.mean()), float(half_width)
-
-
 def final_value(summary: RunSummary, key: str, episodes: int) -> float:
     """The mean of ``key`` over the run's last ``episodes`` episodes (bins weighted by their episodes)."""
     curve = summary.curve(key)
@@ -78,140 +65,6 @@ def final_value(summary: RunSummary, key: str, episodes: int) -> float:
         if remaining <= 0:
             break
     return float(np.average(curve.values, weights=weights))
-
-
-@dataclass
-class Comparison:
-    """The test of "A > B" on two groups of final values: means, the difference's CI, a two-sided p-value."""
-
-    test: str
-    mean_a: float
-    mean_b: float
-    low: float  # CI of mean_a - mean_b
-    high: float
-    p_value: float
-    confidence: float = CONFIDENCE
-    detectable: float = math.nan  # the difference the test detects with POWER at its level (t-tests; else nan)
-
-    @property
-    def verdict(self) -> str:
-        """"held" or "not held" when the difference is significant, else "not separable at this budget"."""
-        if not self.p_value < 1 - self.confidence:  # also when p is nan (fewer than 2 runs)
-            return "not separable at this budget"
-        return "held" if self.mean_a > self.mean_b else "not held"
-
-
-POWER = 0.8
-
-
-def detectable_difference(standard_error: float, dof: float, confidence: float = CONFIDENCE,
-                          power: float = POWER) -> float:
-    """The smallest true difference of means that a two-sided t-test at level 1 - ``confidence`` rejects
-    with probability ``power``, for a difference estimated with ``standard_error`` on ``dof`` degrees of
-    freedom: the d with P(|T| > t_crit) = power, T noncentral t with noncentrality d / standard_error."""
-    from scipy import optimize, stats
-
-    if not (standard_error > 0 and dof > 0):
-        return math.nan
-    critical = stats.t.ppf(0.5 + confidence / 2, dof)
-
-    def shortfall(noncentrality: float) -> float:
-        # scipy's noncentral t gives nan far in its upper tail, where the probability is 1
-        upper = np.nan_to_num(stats.nct.sf(critical, dof, noncentrality), nan=1.0)
-        lower = np.nan_to_num(stats.nct.cdf(-critical, dof, noncentrality), nan=0.0)
-        return float(upper + lower - power)
-
-    high = critical + 1.0
-    while shortfall(high) < 0:
-        high *= 2
-    return float(optimize.brentq(shortfall, 0.0, high) * standard_error)
-
-
-def welch_test(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE) -> Comparison:
-    """Welch's t-test of the difference of means, with its Welch-Satterthwaite confidence interval."""
-    from scipy import stats
-
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    difference = a.mean() - b.mean()
-    if min(len(a), len(b)) < 2:
-        return Comparison("Welch's t", a.mean(), b.mean(), math.nan, math.nan, math.nan, confidence)
-    var_a, var_b = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
-    if var_a + var_b == 0:  # identical values within each group: the difference is exact
-        p_value = 1.0 if difference == 0 else 0.0
-        return Comparison("Welch's t", a.mean(), b.mean(), difference, difference, p_value, confidence)
-    dof = (var_a + var_b) ** 2 / (var_a**2 / (len(a) - 1) + var_b**2 / (len(b) - 1))
-    half_width = stats.t.ppf(0.5 + confidence / 2, dof) * math.sqrt(var_a + var_b)
-    p_value = float(stats.ttest_ind(a, b, equal_var=False).pvalue)
-    return Comparison("Welch's t", a.mean(), b.mean(), difference - half_width, difference + half_width, p_value,
-                      confidence, detectable_difference(math.sqrt(var_a + var_b), dof, confidence))
-
-
-def bootstrap_test(a: Sequence[float], b: Sequence[float], confidence: float = CONFIDENCE,
-                   resamples: int = 10_000, seed: int = 0) -> Comparison:
-    """A percentile bootstrap CI of the difference of means (each group resampled on its own).
-
-    The p-value is twice the smaller share of resampled differences on either side of 0."""
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    if min(len(a), len(b)) < 2:
-        return Comparison("bootstrap", a.mean(), b.mean(), math.nan, math.nan, math.nan, confidence)
-    rng = np.random.default_rng(seed)
-    differences = (rng.choice(a, (resamples, len(a))).mean(1) - rng.choice(b, (resamples, len(b))).mean(1))
-    low, high = np.quantile(differences, [0.5 - confidence / 2, 0.5 + confidence / 2])
-    p_value = min(1.0, 2 * min(np.mean(differences <= 0), np.mean(differences >= 0)))
-    return Comparison("bootstrap", a.mean(), b.mean(), float(low), float(high), float(p_value), confidence)
-
-
-def one_sample_test(a: Sequence[float], value: float, confidence: float = CONFIDENCE) -> Comparison:
-    """Student's one-sample t-test of "mean(a) differs from a fixed value", with the t-interval of the difference."""
-    from scipy import stats
-
-    a = np.asarray(a, dtype=np.float64)
-    if len(a) < 2:
-        return Comparison("one-sample t", a.mean(), value, math.nan, math.nan, math.nan, confidence)
-    mean, half_width = mean_ci(a, confidence)
-    p_value = float(stats.ttest_1samp(a, value).pvalue) if a.std() > 0 else float(mean == value)  # exact
-    detectable = detectable_difference(a.std(ddof=1) / math.sqrt(len(a)), len(a) - 1, confidence)
-    return Comparison("one-sample t", mean, value, mean - value - half_width, mean - value + half_width, p_value,
-                      confidence, detectable)
-
-
-TESTS = {"welch": welch_test, "bootstrap": bootstrap_test}
-
-
-@dataclass
-class Band:
-    """A mean curve over runs with its pointwise confidence band."""
-
-    steps: np.ndarray
-    mean: np.ndarray
-    low: np.ndarray
-    high: np.ndarray
-    runs: int
-
-
-def mean_band(curves: Sequence[Curve], confidence: float = CONFIDENCE,
-              value_range: tuple[float, float] | None = None) -> Band:
-    """The mean over runs at each step with a t-interval; runs logged at other steps are interpolated.
-
-    The steps are those of the sparsest run, within the range every run covers. With `value_range` (where
-    the values can lie, e.g. a rate's 0 to 1) the interval is cut to it: a t-interval over few runs of a
-    rate reaches far past 1."""
-    from scipy import stats
-
-    if not curves:
-        raise ValueError("no curves to average")
-    start, end = max(c.steps[0] for c in curves), min(c.steps[-1] for c in curves)
-    sparsest = min(curves, key=lambda c: len(c.steps))
-    steps = sparsest.steps[(sparsest.steps >= start) & (sparsest.steps <= end)]
-    values = np.stack([np.interp(steps, c.steps, c.values) for c in curves])
-    mean = values.mean(0)
-    if len(curves) < 2:
-        return Band(steps, mean, mean.copy(), mean.copy(), 1)
-    half_width = stats.t.ppf(0.5 + confidence / 2, len(curves) - 1) * values.std(0, ddof=1) / math.sqrt(len(curves))
-    low, high = mean - half_width, mean + half_width
-    if value_range is not None:
-        low, high = np.clip(low, *value_range), np.clip(high, *value_range)
-    return Band(steps, mean, low, high, len(curves))
 
 
 # ---------------------------------------------------------------- figures
@@ -368,36 +221,6 @@ def draw_figure(bands: Mapping[str, Mapping[str, Band]], out_stem: str | Path, t
 
 
 @dataclass
-class Verdict:
-    """One claim on one panel and the test that judges it."""
-
-    claim: str
-    panel: str
-    comparison: Comparison
-
-    def __str__(self) -> str:
-        c = self.comparison
-        detail = (f"{c.test}, p = {c.p_value:.3g}; means {c.mean_a:.2f} vs {c.mean_b:.2f}, difference "
-                  f"{c.mean_a - c.mean_b:+.2f} [{c.confidence:.0%} CI {c.low:+.2f}, {c.high:+.2f}]")
-        if c.verdict.startswith("not separable") and math.isfinite(c.detectable):
-            detail += (f"; these runs detect a difference of {c.detectable:.2f} or more with {POWER:.0%} power at "
-                       f"the {1 - c.confidence:.0%} level")
-        return f"{self.claim} on {self.panel}: {c.verdict} ({detail})"
-
-
-def parse_claim(claim: str) -> tuple[str, str]:
-    """``"m2atd3>matd3"`` -> ``("m2atd3", "matd3")``: the line that should be higher, and the other.
-
-    One side may be a number (``"maddpg>0"``): the line against that value (a one-sample test)."""
-    better, sep, worse = claim.partition(">")
-    if not sep or not better.strip() or not worse.strip() or ">" in worse:
-        raise ValueError(f"bad claim {claim!r}: expected A>B with A and B line labels (e.g. m2atd3>matd3)")
-    if _number(better.strip()) is not None and _number(worse.strip()) is not None:
-        raise ValueError(f"bad claim {claim!r}: both sides are numbers; one must be a line label")
-    return better.strip(), worse.strip()
-
-
-@dataclass
 class FigureResult:
     """Everything one figure shows: bands per panel and line, final values per panel and line, verdicts."""
 
@@ -413,8 +236,6 @@ def evaluate_figure(summaries: Sequence[RunSummary], spec: FigureSpec, test: str
 
     A claim about a line without runs is listed as not judged, or an error with ``strict_claims``
     (for claims a user typed, where it is most likely a typo)."""
-    if test not in TESTS:
-        raise ValueError(f"unknown test {test!r}: choose from {list(TESTS)}")
     result = FigureResult({})
     for panel, panel_runs in group(summaries, spec.panel_by).items():
         lines = line_groups(panel_runs, spec, summaries)
@@ -423,43 +244,8 @@ def evaluate_figure(summaries: Sequence[RunSummary], spec: FigureSpec, test: str
         if spec.final is not None:
             result.finals[panel] = {label: [final_value(r, spec.final_key, spec.episodes) for r in runs]
                                     for label, (_, runs) in lines.items()}
-    all_labels = {label.lower() for finals in result.finals.values() for label in finals}
-    for claim in spec.claims:
-        better, worse = parse_claim(claim)
-        missing = [label for label in (better, worse) if label.lower() not in all_labels and _number(label) is None]
-        if missing:
-            problem = f"claim {claim!r}: no line labelled {missing} (lines: {sorted(all_labels)})"
-            if strict_claims:
-                raise ValueError(problem)
-            result.not_judged.append(problem)
-            continue
-        for panel, finals in result.finals.items():
-            by_label = {label.lower(): values for label, values in finals.items()}
-            if _number(worse) is not None and better.lower() in by_label:  # "line > value"
-                comparison = one_sample_test(by_label[better.lower()], _number(worse))
-            elif _number(better) is not None and worse.lower() in by_label:  # "value > line": the line's side
-                line_test = one_sample_test(by_label[worse.lower()], _number(better))
-                comparison = Comparison(line_test.test, line_test.mean_b, line_test.mean_a, -line_test.high,
-                                        -line_test.low, line_test.p_value, line_test.confidence, line_test.detectable)
-            elif better.lower() in by_label and worse.lower() in by_label:
-                comparison = TESTS[test](by_label[better.lower()], by_label[worse.lower()])
-            else:
-                continue
-            result.verdicts.append(Verdict(_claim_text(better, worse), panel, comparison))
+    result.verdicts, result.not_judged = judge_claims(spec.claims, result.finals, test, strict_claims, DISPLAY_NAMES)
     return result
-
-
-def _number(label: str) -> float | None:
-    """A claim side that is a number (``"0"``), else None."""
-    value = as_number(label)
-    return value if math.isfinite(value) else None
-
-
-def _claim_text(better: str, worse: str) -> str:
-    name, _, value = worse.partition("=")
-    if value and better.startswith(name + "="):  # "alpha=0.5>alpha=0.2" reads "alpha 0.5 > 0.2"
-        return f"{name} {better.partition('=')[2]} > {value}"
-    return f"{DISPLAY_NAMES.get(better.lower(), better)} > {DISPLAY_NAMES.get(worse.lower(), worse)}"
 
 
 def markdown_report(result: FigureResult, spec: FigureSpec) -> str:

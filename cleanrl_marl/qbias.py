@@ -36,7 +36,8 @@ import numpy as np
 import torch
 
 from cleanrl_marl.envs import env_spec
-from cleanrl_marl.evaluation import Checkpoint, Policy, load_checkpoint, make_eval_env
+from cleanrl_marl.checkpoints import Checkpoint, Policy, load_checkpoint, run_env_options
+from cleanrl_marl.evaluation import make_eval_env
 
 CHECKPOINT_NAME = re.compile(r"step_(\d+)\.cleanrl_model$")
 EVENT_SUFFIX = ".qbias"
@@ -145,11 +146,11 @@ def measure(checkpoint: Checkpoint, num_states: int = 200, horizon: int = 100, s
     if num_states < 1:
         raise ValueError(f"num_states must be >= 1, got {num_states}")
     run_args = checkpoint.args
-    spec = env_spec(run_args["env"])
+    spec = env_spec(checkpoint.env_id)
     if spec.batched is None:
         raise ValueError(f"env {run_args['env']!r}: the Q-bias tool needs env snapshots, which only the batched "
                          f"MPE backend has (simple_spread, simple_speaker_listener)")
-    episode_length = int(run_args.get("max_cycles") or spec.max_cycles)
+    episode_length = int(spec.episode_length(run_env_options(run_args).get("max_cycles")))
     gamma = float(run_args["gamma"])
     sample = sample_states(checkpoint, num_states, episode_length, seed)
     with torch.no_grad():

@@ -20,30 +20,35 @@ import numpy as np
 import torch
 from torch.utils.tensorboard import SummaryWriter
 
+from cleanrl_marl.flags import flag_name
 from cleanrl_marl.envs import VecEnv
 from cleanrl_marl.evaluation import Evaluation, rollout, save_video
 
 
 # the ranges of the arguments every script has; a script names its algorithm's own
 POSITIVE = ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_dim", "encoder_width",
-            "train_frequency", "eval_episodes")
+            "train_frequency", "eval_episodes", "log_interval", "torch_threads", "actor_learning_rate",
+            "critic_learning_rate", "max_grad_norm", "max_cycles")
 NON_NEGATIVE = ("learning_starts", "eval_interval", "actor_regularization", "checkpoint_interval", "exploration_noise")
+UNIT = ("gamma", "tau")
 
 
 def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[str] = (),
                unit: Iterable[str] = ()) -> None:
     """Raise ``ValueError`` naming the flag (``--batch-size must be positive, got 0``) for the first field of
-    ``args`` out of its range: <= 0 in :data:`POSITIVE` or ``positive``, < 0 in :data:`NON_NEGATIVE` or
-    ``non_negative``, outside [0, 1] in ``unit``; and ``--opponent`` against ``--checkpoint-interval``."""
+    ``args`` out of its range (NaN is out of every range; None, an optional flag not given, is in): <= 0 in
+    :data:`POSITIVE` or ``positive``, < 0 in :data:`NON_NEGATIVE` or ``non_negative``, outside [0, 1] in
+    :data:`UNIT` or ``unit``; and ``--opponent`` against ``--checkpoint-interval``."""
     for name in (*POSITIVE, *positive):
-        if getattr(args, name) <= 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            raise ValueError(f"{flag_name(name)} must be positive, got {value}")
     for name in (*NON_NEGATIVE, *non_negative):
-        if getattr(args, name) < 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {getattr(args, name)}")
-    for name in unit:
+        if not getattr(args, name) >= 0:
+            raise ValueError(f"{flag_name(name)} must be >= 0, got {getattr(args, name)}")
+    for name in (*UNIT, *unit):
         if not 0.0 <= getattr(args, name) <= 1.0:
-            raise ValueError(f"--{name.replace('_', '-')} must be in [0, 1], got {getattr(args, name)}")
+            raise ValueError(f"{flag_name(name)} must be in [0, 1], got {getattr(args, name)}")
     if getattr(args, "opponent", None) is not None:  # a curriculum's pool:self against --checkpoint-interval
         from cleanrl_marl.opponents import check_schedule  # tank battle only: tank is there
 
@@ -53,7 +58,7 @@ def check_args(args: Any, positive: Iterable[str] = (), non_negative: Iterable[s
 def torch_device(cuda: bool) -> torch.device:
     """The CUDA device for ``--cuda`` (an error where torch sees none), else the CPU."""
     if cuda and not torch.cuda.is_available():
-        raise SystemExit("--cuda: torch sees no CUDA device here (torch.cuda.is_available() is False)")
+        raise SystemExit("error: --cuda: torch sees no CUDA device here (torch.cuda.is_available() is False)")
     return torch.device("cuda" if cuda else "cpu")
 
 

@@ -11,3 +11,16 @@ def keep_torch_threads():
     threads = torch.get_num_threads()
     yield
     torch.set_num_threads(threads)
+
+
+@pytest.fixture
+def float64():
+    """Compute in float64 (tensors made without a dtype, and the networks). For tests that compare two forms of
+    one computation: they sum the same products in another order, and Adam's first steps divide each gradient by
+    its own size (plus eps 1e-8), so a float32 rounding difference in a gradient near zero can move a parameter
+    by up to lr, on some CPUs' kernels and not others. In float64 the same reordering stays below 1e-12 of a
+    value, and parameters agree to 1e-8 even through Adam's division."""
+    default = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(default)

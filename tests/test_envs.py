@@ -90,7 +90,7 @@ def test_a_rendered_copy_shows_its_episode_s_last_frame_after_the_step_that_ende
     spec = REGISTRY[env_id]
     envs = make_env(env_id, 1, max_cycles=4, render_mode="rgb_array")
     direct = importlib.import_module(spec.module).parallel_env(
-        **spec.kwargs, max_cycles=4, render_mode="rgb_array", apply_action_mask=True)
+        **spec.kwargs, max_cycles=4, render_mode="rgb_array", apply_action_mask=spec.applies_action_mask())
     envs.reset(seed=5)
     direct.reset(seed=5)
     right = np.array([1.0, 0.0, 1.0], dtype=np.float32)  # move right and shoot: the frames change
@@ -156,7 +156,7 @@ def test_unit_actions_are_rescaled_to_the_env_bounds():
 def test_tank_action_mask_is_applied_and_the_executed_action_reported():
     """Every tank drives left and shoots: once a wall or the edge is on its left, the mask zeroes move_x
     (and nothing else), and the executed action is what the env layer reports."""
-    envs = make_env("tank_scoring", num_envs=2)
+    envs = make_env("tank_scoring", num_envs=2, action_mask=True)
     envs.reset(seed=0)
     push = np.array([[-1.0, 0.0, 1.0]] * 2, np.float32)
     blocked_steps = 0
@@ -172,6 +172,21 @@ def test_tank_action_mask_is_applied_and_the_executed_action_reported():
     actions = [push] * 3
     _, _, _, _, infos = unmasked.step(actions)
     assert infos["executed_actions"] is actions
+
+
+
+def test_the_action_mask_default_is_the_env_spec_s():
+    """EnvSpec.action_mask is the one default: make_env's, and the scripts' --action-mask for that env."""
+    for env_id, spec in REGISTRY.items():
+        defaults = envs_module.env_defaults(env_id, "matd3")
+        assert defaults.get("action_mask") is spec.action_mask  # None: no mask, nothing to default
+        assert spec.applies_action_mask() is bool(spec.action_mask)
+        assert spec.applies_action_mask(True) is (spec.action_mask is not None)
+    assert REGISTRY["tank_scoring"].action_mask is False  # the tank ids train without it (docs/matd3.md#tank)
+    envs = make_env("tank_scoring", num_envs=2)
+    envs.reset(seed=0)
+    actions = [np.array([[-1.0, 0.0, 1.0]] * 2, np.float32)] * 3
+    assert envs.step(actions)[4]["executed_actions"] is actions  # not given: the spec's default, no mask
 
 
 class DyingAgentsEnv(ParallelEnv):

@@ -1,6 +1,8 @@
 """MASTD3's candidate Q-values: the script's plain formula against a definition by hand, and the fast form
 (cleanrl_marl/mastd3_fast.py) against the plain formula, on the same tensors."""
 
+from functools import partial
+
 import numpy as np
 import pytest
 import torch
@@ -8,6 +10,9 @@ import torch
 from cleanrl_marl import mastd3, mastd3_fast
 
 OBS_SIZES, ACTION_SIZES = [3, 11], [3, 5]  # heterogeneous, like speaker-listener
+# every comparison here is of two orders of the same sums, made in float64 (conftest's float64): to float64 rounding
+pytestmark = pytest.mark.usefixtures("float64")
+close = partial(torch.testing.assert_close, rtol=1e-10, atol=1e-10)
 
 
 def joint_candidates(target_actions, own_candidates, action_slices):
@@ -43,8 +48,8 @@ def test_plain_candidate_q_values_are_the_critics_on_each_state_with_each_joint_
         plain = mastd3.candidate_q_values(critics, obs, target_actions, own, slices)
         one = critics(obs, joint_candidates(target_actions, own, slices)[:, :, 2])  # candidate 2 alone
     assert plain.shape == (2, 9, 6)
-    torch.testing.assert_close(plain, by_hand)
-    torch.testing.assert_close(plain[:, :, 2], one)
+    close(plain, by_hand)
+    close(plain[:, :, 2], one)
 
 
 def test_fast_candidate_q_values_equal_the_plain_formula():
@@ -54,7 +59,7 @@ def test_fast_candidate_q_values_equal_the_plain_formula():
         # one candidate per chunk, 4 per chunk (a ragged last chunk of 2), everything in one chunk
         for chunk_rows in (1, 36, 2048):
             fast = mastd3_fast.candidate_q_values(critics, obs, target_actions, own, slices, chunk_rows=chunk_rows)
-            torch.testing.assert_close(fast, plain)  # float32 tolerances: the same sums, grouped differently
+            close(fast, plain)  # the same sums, grouped differently
 
 
 @pytest.mark.parametrize("candidate_q_values", [mastd3.candidate_q_values, mastd3_fast.candidate_q_values])
@@ -84,16 +89,16 @@ def test_candidate_actions_draw_one_gaussian_block_per_agent_in_agent_order():
 def test_fast_target_equals_plain_target_with_the_same_noise():
     critics_1, obs, target_actions, slices, own = setup(batch=16, k=50)
     critics_2 = mastd3.Critics(2, OBS_SIZES, sum(ACTION_SIZES), hidden_dim=8)
-    rewards, terminations = torch.randn(2, 16), (torch.rand(2, 16) < 0.2).float()
+    rewards, terminations = torch.randn(2, 16), (torch.rand(2, 16) < 0.2).to(torch.get_default_dtype())
     with torch.no_grad():
         plain, fast = [mastd3.mastd3_target(rewards, terminations, q(critics_1, obs, target_actions, own, slices),
                                             q(critics_2, obs, target_actions, own, slices), 0.95, beta=2.0)
                        for q in (mastd3.candidate_q_values, mastd3_fast.candidate_q_values)]
-    torch.testing.assert_close(fast, plain)
+    close(fast, plain)
 
 
 def test_update_with_the_plain_target_moves_the_critics_as_the_fast_one():
-    """`--no-fast-target` runs the plain formula: the same update, to float32 rounding."""
+    """`--no-fast-target` runs the plain formula: the same update, to rounding."""
     from tests.test_updates import flat, make_batch, make_nets
 
     moved = []
@@ -105,7 +110,7 @@ def test_update_with_the_plain_target_moves_the_critics_as_the_fast_one():
         mastd3.update(make_batch(1), nets, mastd3.slices_of(OBS_SIZES), mastd3.slices_of(ACTION_SIZES), args, 1)
         moved.append(flat([nets.qf1, nets.qf2]) - before)
     assert moved[0].abs().max() > 0
-    torch.testing.assert_close(moved[0], moved[1])
+    torch.testing.assert_close(moved[0], moved[1], rtol=0, atol=1e-8)  # through Adam's division (conftest's float64)
 
 
 def test_fast_candidate_q_values_at_the_benchmark_sizes():
@@ -118,7 +123,7 @@ def test_fast_candidate_q_values_at_the_benchmark_sizes():
     with torch.no_grad():
         plain = mastd3.candidate_q_values(critics, obs, target_actions, own, slices)
         fast = mastd3_fast.candidate_q_values(critics, obs, target_actions, own, slices, chunk_rows=700)  # 7 a chunk
-    torch.testing.assert_close(fast, plain)
+    close(fast, plain)
 
 
 def test_fast_candidate_q_values_equal_the_plain_formula_on_tank_critics():
@@ -126,7 +131,7 @@ def test_fast_candidate_q_values_equal_the_plain_formula_on_tank_critics():
     from cleanrl_marl.envs import make_env
 
     envs = make_env("tank_scoring", num_envs=3)
-    obs = torch.as_tensor(np.concatenate(envs.reset(seed=0), 1))
+    obs = torch.as_tensor(np.concatenate(envs.reset(seed=0), 1)).to(torch.get_default_dtype())
     torch.manual_seed(2)
     critics = mastd3.Critics(envs.num_agents, envs.observation_sizes, sum(envs.action_sizes), hidden_dim=16,
                              layout=envs.observation_layouts[0], encoder_width=8)
@@ -137,5 +142,5 @@ def test_fast_candidate_q_values_equal_the_plain_formula_on_tank_critics():
         plain = mastd3.candidate_q_values(critics, obs, target_actions, own, slices)
         fast = mastd3_fast.candidate_q_values(critics, obs, target_actions, own, slices)
         by_hand = by_hand_candidate_q(critics, obs, joint_candidates(target_actions, own, slices))
-    torch.testing.assert_close(plain, by_hand)
-    torch.testing.assert_close(fast, plain)
+    close(plain, by_hand)
+    close(fast, plain)

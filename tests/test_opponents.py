@@ -8,8 +8,9 @@ import pytest
 import torch
 
 from cleanrl_marl import evaluation
+from cleanrl_marl.checkpoints import load_checkpoint, save_checkpoint
 from cleanrl_marl.envs import make_env
-from cleanrl_marl.evaluation import Evaluation, outcome_rates, save_checkpoint
+from cleanrl_marl.evaluation import Evaluation, outcome_rates
 from cleanrl_marl.opponents import check_schedule, last_stage, parse_opponents, parse_schedule
 from tests.test_scripts import TANK_RUN, run_script
 
@@ -119,7 +120,7 @@ class Recorder:
 
 def test_evaluation_logs_win_draw_and_loss_rates_against_each_bot(tmp_path):
     write_team(tmp_path / "up.cleanrl_model")
-    team = evaluation.load_checkpoint(tmp_path / "up.cleanrl_model")
+    team = load_checkpoint(tmp_path / "up.cleanrl_model")
     writer = Recorder()
     evaluate = Evaluation("tank_battle", 2, seed=5, max_cycles=30)
     evaluate(team.policy(), writer, 100)
@@ -141,7 +142,7 @@ def test_evaluation_cli_plays_a_checkpoint_against_another(tmp_path, capsys):
     write_team(tmp_path / "blue.cleanrl_model", action=(0.0, 0.0, 1.0))
     evaluation.main([str(tmp_path / "red.cleanrl_model"), "--episodes", "2", "--opponent",
                      str(tmp_path / "blue.cleanrl_model")])
-    assert "outcomes:" in capsys.readouterr().out
+    assert f"checkpoint (red) vs {tmp_path / 'blue.cleanrl_model'} (blue): won " in capsys.readouterr().out
     with pytest.raises(SystemExit):
         evaluation.main([str(tmp_path / "red.cleanrl_model"), "--opponent", "bot:medium"])
     assert "--opponent" in capsys.readouterr().err
@@ -156,7 +157,7 @@ def test_a_script_trains_on_a_curriculum_that_ends_against_its_own_checkpoints(t
     run_dir, _ = run_script("matd3", "tank_battle", tmp_path, "--save-model", "--opponent", curriculum,
                             "--checkpoint-interval", "300", *TANK_RUN)
     assert (run_dir / "checkpoints" / "step_300.cleanrl_model").is_file()
-    checkpoint = evaluation.load_checkpoint(run_dir / "matd3.cleanrl_model")
+    checkpoint = load_checkpoint(run_dir / "matd3.cleanrl_model")
     assert checkpoint.args["opponent"] == curriculum
     # evaluated against its last stage by default (pool:self left out), or against another
     assert len(evaluation.evaluate_checkpoint(run_dir / "matd3.cleanrl_model", 2).outcomes) == 2
@@ -202,7 +203,7 @@ def test_a_curriculum_repeats_under_a_seed_and_its_pool_self_is_the_run_s_folder
     ("bot:easy bot:hard", "needs @STEP"),
     ("bot:easy bot:hard@soon", "needs @STEP"),
     ("bot:easy bot:hard@100 bot:easy@50", "increasing steps"),
-    ("bot:easy bot:medium@100", "not one of"),
+    ("bot:easy bot:medium@100", "unknown opponent 'bot:medium'; valid: bot:easy, bot:hard"),
 ])
 def test_a_bad_curriculum_is_an_error_naming_the_flag_and_the_problem(bad, problem):
     with pytest.raises(ValueError, match=f"--opponent.*{problem}"):

@@ -5,7 +5,8 @@ import pytest
 import torch
 
 from cleanrl_marl import play
-from cleanrl_marl.evaluation import evaluate_checkpoint, load_checkpoint
+from cleanrl_marl.checkpoints import load_checkpoint
+from cleanrl_marl.evaluation import evaluate_checkpoint
 from tests.test_scripts import TANK_RUN, run_script
 
 
@@ -38,13 +39,15 @@ def test_aivai_checkpoint_against_the_bot_plays_the_checkpoints_actions(battle_c
     assert "steps" in capsys.readouterr().out
 
 
-def test_two_checkpoints_play_each_other_and_bad_input_is_refused(battle_checkpoint, tmp_path):
+def test_two_checkpoints_play_each_other_and_bad_input_is_refused(battle_checkpoint, tmp_path, capsys):
     assert play.main(["aivai", str(battle_checkpoint), str(battle_checkpoint), "--headless", "--seed", "1",
                       "--max-steps", "10"]) == 0
     with pytest.raises(SystemExit):
         play.main(["pvai", str(battle_checkpoint), str(battle_checkpoint)])
-    with pytest.raises(SystemExit):
-        play.main(["aivai", str(tmp_path / "missing.cleanrl_model")])
+    capsys.readouterr()
+    missing = tmp_path / "missing.cleanrl_model"
+    assert play.main(["aivai", str(missing)]) == 2
+    assert capsys.readouterr().err == f"error: {missing}: no such file\n"
 
 
 def test_the_shipped_scoring_team_plays_in_the_window_and_collects_points(capsys):
@@ -68,6 +71,6 @@ def test_the_shipped_scoring_team_plays_in_the_window_and_collects_points(capsys
 def test_pvai_without_a_checkpoint_plays_against_the_shipped_battle_team_which_beats_the_easy_bot(capsys, monkeypatch):
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # the window under SDL's dummy driver: the player stands still
     assert play.main(["pvai", "--max-steps", "5", "--fps", "0"]) == 0
-    assert "episode 5 steps" in capsys.readouterr().out
+    assert "round 1 of 3, 5 steps" in capsys.readouterr().out  # a match of 3 rounds; nobody to press ENTER
     episodes = evaluate_checkpoint(play.pretrained_path("battle"), eval_episodes=4, seed=20_000, opponent="bot:easy")
     assert [outcome["winner"] for outcome in episodes.outcomes].count("red") >= 3

@@ -1,4 +1,5 @@
-"""The plot tool on synthetic event files with known means: final values, CI bands, verdicts, CLI."""
+"""The plot tool on synthetic event files with known means: final values, CI bands and verdicts of figures, CLI.
+The statistics themselves: tests/test_run_statistics.py."""
 
 import math
 
@@ -46,35 +47,6 @@ def test_mean_band_has_the_known_mean_and_t_interval(fig6_summaries):
     np.testing.assert_allclose(band.mean - band.low, T_975_DOF2 / math.sqrt(3), rtol=1e-4)
     assert band.runs == 3
     assert list(result.bands["simple_spread"]) == ["MADDPG", "MATD3", "M2ATD3"]
-
-
-def test_mean_band_interpolates_runs_logged_at_other_steps():
-    coarse = Curve(np.array([0, 10, 20]), np.array([0.0, 10.0, 20.0]), np.ones(3))
-    fine = Curve(np.arange(0, 25, 5), np.arange(0, 25, 5) + 2.0, np.ones(5))
-    band = plots.mean_band([coarse, fine])
-    np.testing.assert_array_equal(band.steps, [0, 10, 20])
-    np.testing.assert_allclose(band.mean, [1.0, 11.0, 21.0])
-
-
-@pytest.mark.parametrize("test", ["welch", "bootstrap"])
-def test_verdicts_held_not_held_and_not_separable(test):
-    judge = plots.TESTS[test]
-    high, low = [10.0, 10.5, 9.5, 10.2], [5.0, 5.5, 4.5, 5.2]
-    assert judge(high, low).verdict == "held"
-    assert judge(low, high).verdict == "not held"
-    overlapping = judge([1.0, 3.0, 2.0, 5.0], [2.0, 1.5, 4.0, 3.0])
-    assert overlapping.verdict == "not separable at this budget"
-    assert overlapping.low < 0 < overlapping.high
-    assert judge([1.0], [0.0, 0.5]).verdict == "not separable at this budget"
-
-
-def test_welch_matches_scipy_and_its_interval_is_centered_on_the_difference():
-    from scipy import stats
-
-    a, b = [3.0, 4.0, 5.0, 4.5], [1.0, 2.5, 2.0]
-    comparison = plots.welch_test(a, b)
-    assert comparison.p_value == pytest.approx(stats.ttest_ind(a, b, equal_var=False).pvalue)
-    assert (comparison.low + comparison.high) / 2 == pytest.approx(np.mean(a) - np.mean(b))
 
 
 def test_figure_cli_draws_png_and_svg_and_prints_verdicts(fig6_summaries, tmp_path, capsys):
@@ -143,10 +115,6 @@ def test_bad_claims_and_filters_are_named(fig6_summaries, tmp_path):
         "claim 'ddpg>matd3': no line labelled ['ddpg'] (lines: ['m2atd3', 'maddpg', 'matd3'])"]
     with pytest.raises(SystemExit, match="no line labelled"):
         plots.main(["fig6", "--summaries", str(fig6_summaries), "--out", str(tmp_path), "--claims", "matd3>ddpg"])
-    with pytest.raises(ValueError, match="bad claim 'matd3'"):
-        plots.parse_claim("matd3")
-    with pytest.raises(ValueError, match="bad claim '0>1': both sides are numbers"):
-        plots.parse_claim("0>1")
     with pytest.raises(ValueError, match="unknown test 'ttest'"):
         plots.evaluate_figure(summaries, plots.FIGURES["fig6"], test="ttest")
     with pytest.raises(SystemExit, match="no summary in .* matches"):
@@ -201,9 +169,6 @@ def test_fig5_bias_judges_the_sign_of_each_bias_and_the_differences(tmp_path, ca
     assert verdicts["0 > MATD3"].low == pytest.approx(2.0 - half) and verdicts["0 > MATD3"].high == pytest.approx(2.0 + half)
     assert verdicts["0 > MATD3"].mean_a == 0.0 and verdicts["0 > MATD3"].mean_b == pytest.approx(-2.0)
     assert any("mastd3" in problem.lower() for problem in result.not_judged)  # no MASTD3 runs: listed, not judged
-    # identical values: the difference is exact, significant unless it is 0
-    assert plots.one_sample_test([-2.0, -2.0, -2.0], 0.0).p_value == 0.0
-    assert plots.one_sample_test([-2.0, -2.0, -2.0], -2.0).p_value == 1.0
     plots.main(["fig5_bias", "--summaries", str(summaries), "--out", str(tmp_path / "out")])
     report = (tmp_path / "out" / "fig5_bias.md").read_text()
     assert "over the last 5 checkpoints" in report and "0 > MATD3 on simple_spread: held (one-sample t" in report
@@ -224,34 +189,6 @@ def test_fig5_true_compares_the_last_true_values_with_maddpgs(tmp_path):
     verdicts = {v.claim: v.comparison.verdict for v in result.verdicts}
     assert verdicts == {"MATD3 > MADDPG": "held", "M2ATD3 > MADDPG": "not separable at this budget"}
     assert any("mastd3" in problem.lower() for problem in result.not_judged)
-
-
-def test_the_detectable_difference_is_rejected_with_80_percent_power():
-    from scipy import stats
-
-    from cleanrl_marl.plots import detectable_difference
-
-    n, sd = 20, 3.0
-    se = sd * math.sqrt(2 / n)
-    difference = detectable_difference(se, 2 * n - 2)
-    assert 2.80 * se < difference < 2.90 * se  # (z_0.975 + z_0.8) se, a little more for t on 38 dof
-    rng = np.random.default_rng(0)
-    a = rng.normal(difference, sd, (4000, n))
-    b = rng.normal(0.0, sd, (4000, n))
-    rejected = np.mean(stats.ttest_ind(a, b, axis=1, equal_var=False).pvalue < 0.05)
-    assert abs(rejected - 0.8) < 0.025, rejected
-    half = rng.normal(difference / 2, sd, (4000, n))  # half that difference is missed most of the time
-    assert np.mean(stats.ttest_ind(half, b, axis=1, equal_var=False).pvalue < 0.05) < 0.4
-
-
-def test_a_not_separable_verdict_says_what_the_runs_could_have_detected():
-    from cleanrl_marl.plots import Verdict, welch_test
-
-    comparison = welch_test([1.0, 2.0, 3.0, 4.0], [1.5, 2.5, 3.5, 2.0])
-    text = str(Verdict("A > B", "panel", comparison))
-    assert "not separable" in text and f"detect a difference of {comparison.detectable:.2f} or more" in text
-    held = str(Verdict("A > B", "panel", welch_test([10.0, 11.0, 12.0], [1.0, 2.0, 3.0])))
-    assert "held" in held and "detect" not in held
 
 
 def test_the_battle_figure_draws_the_win_rate_against_each_bot(tmp_path):

@@ -64,7 +64,7 @@ def test_a_crash_is_reported_the_others_finish_and_a_rerun_skips_what_finished(t
 
     [failed] = report.failed
     assert failed.run.env == "no_such_env" and failed.returncode != 0
-    assert "no_such_env" in failed.log_tail and "Error" in failed.log_tail  # the script's own error message
+    assert "error: --env: unknown env id 'no_such_env'" in failed.log_tail  # the script's own one-line error
     assert runner.failure_message(failed).startswith("FAILED no_such_env__matd3__1 (exit code")
     assert not runner.summary_path(failed.run, summaries).exists()
 

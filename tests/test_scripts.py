@@ -13,7 +13,8 @@ import torch
 import tyro
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from cleanrl_marl.evaluation import evaluate_checkpoint, load_checkpoint, make_eval_env
+from cleanrl_marl.checkpoints import load_checkpoint
+from cleanrl_marl.evaluation import evaluate_checkpoint, make_eval_env
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3", "mathd3"]

@@ -26,7 +26,7 @@ def envs():
 def tank_obs(envs, batch=6, seed=0):
     """Binary tank-like observations: random unit features, 0/1 images (20% ones)."""
     g = torch.Generator().manual_seed(seed)
-    obs = (torch.rand(batch, sum(envs.observation_sizes), generator=g) < 0.2).float()
+    obs = (torch.rand(batch, sum(envs.observation_sizes), generator=g) < 0.2).to(torch.get_default_dtype())
     n_features = envs.observation_layouts[0].n_features
     for s in matd3.slices_of(envs.observation_sizes):
         obs[:, s.start : s.start + n_features] = torch.randn(batch, n_features, generator=g)
@@ -34,9 +34,11 @@ def tank_obs(envs, batch=6, seed=0):
 
 
 def stored(envs, flat):
-    """Flat tank rows (B, joint_obs) as the buffer's `sample` gives them: packed and made bytes by its own code."""
+    """Flat tank rows (B, joint_obs) as the buffer's `sample` gives them: packed and made bytes by its own code
+    (the unit features in `flat`'s dtype)."""
     rb = ReplayBuffer.for_envs(len(flat), envs, "cpu")
-    return rb.stored_observations(*rb.pack(flat.cpu().numpy()))
+    observations = rb.stored_observations(*rb.pack(flat.cpu().numpy()))
+    return observations._replace(dense=observations.dense.to(flat.dtype))
 
 
 def plain_encoding(encoder, obs):
@@ -65,7 +67,7 @@ def test_the_cnn_output_does_not_depend_on_the_image_part_the_encoder_cuts(envs)
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda s: s.__name__.split(".")[-1])
-def test_encoder_inputs_give_the_plain_encodings(script, envs):
+def test_encoder_inputs_give_the_plain_encodings(script, envs, float64):
     torch.manual_seed(0)
     layout, sizes = envs.observation_layouts[0], envs.observation_sizes
     critics = script.Critics(3, sizes, 9, hidden_dim=16, layout=layout, encoder_width=8)
@@ -77,10 +79,12 @@ def test_encoder_inputs_give_the_plain_encodings(script, envs):
     assert images.shape == (3, 6, 6, 22, 22) and images[0].is_contiguous(memory_format=torch.channels_last)
     with torch.no_grad():
         per_tank = [plain_encoding(critics.encoder, obs[:, s]) for s in slices]
-        torch.testing.assert_close(critics.encode(critic_input), torch.cat(per_tank, 1), rtol=1e-5, atol=1e-6)
-        torch.testing.assert_close(critics.encode(obs), torch.cat(per_tank, 1), rtol=1e-5, atol=1e-6)
+        assert units.dtype == torch.float64
+        # float64 (the fixture): a few hundred products per output, summed in another order
+        torch.testing.assert_close(critics.encode(critic_input), torch.cat(per_tank, 1), rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(critics.encode(obs), torch.cat(per_tank, 1), rtol=1e-12, atol=1e-12)
         for actor, agent_input, s in zip(actors, agent_inputs, slices):
-            torch.testing.assert_close(actor(agent_input), actor(obs[:, s]), rtol=1e-5, atol=1e-6)
+            torch.testing.assert_close(actor(agent_input), actor(obs[:, s]), rtol=1e-12, atol=1e-12)
 
 
 def test_encoder_inputs_of_the_buffers_bytes_are_those_of_the_flat_rows(envs):
@@ -131,6 +135,11 @@ def tank_batch(envs, device="cpu", batch=8):
                                      torch.zeros(3, batch))))
 
 
+def counted(script, index):
+    """The update's index, for the scripts with a policy delay (MADDPG's update takes none)."""
+    return () if script is maddpg else (index,)
+
+
 def parameters(nets):
     return [p.detach().cpu().clone() for name in vars(nets) for module in
             (getattr(nets, name) if isinstance(getattr(nets, name), list) else [getattr(nets, name)])
@@ -138,7 +147,7 @@ def parameters(nets):
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=lambda s: s.__name__.split(".")[-1])
-def test_the_tank_update_is_the_plain_update_up_to_rounding(script, envs, monkeypatch):
+def test_the_tank_update_is_the_plain_update_up_to_rounding(script, envs, monkeypatch, float64):
     """Two updates (critics, then critics + actors) with the fast layout against the plain one: the flat batch
     straight into every encoder, as before. Same seed, same noise: parameters equal to float rounding."""
     results = []
@@ -150,15 +159,16 @@ def test_the_tank_update_is_the_plain_update_up_to_rounding(script, envs, monkey
         torch.manual_seed(5)
         slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
         for index in (1, 0):
-            script.update(tank_batch(envs), nets, *slices, args, index)
+            script.update(tank_batch(envs), nets, *slices, args, *counted(script, index))
         monkeypatch.undo()
         results.append(parameters(nets))
         assert all(p.requires_grad for name in ("qf", "qf1") if hasattr(nets, name)
                    for p in getattr(nets, name).parameters()), "the critic is trainable again after the actor step"
     moved = parameters(tank_learner(script, envs)[1])
     assert any(not torch.equal(a, b) for a, b in zip(results[0], moved))
-    for fast, plain in zip(*results):
-        torch.testing.assert_close(fast, plain, rtol=1e-4, atol=1e-5)
+    assert results[0][0].dtype == torch.float64
+    for fast, plain in zip(*results):  # float64 (the fixture): a wrong input to any network moves them by ~lr
+        torch.testing.assert_close(fast, plain, rtol=0, atol=1e-8)
 
 
 def test_frozen_critic_heads_give_the_actors_the_same_gradient():
@@ -186,7 +196,7 @@ def test_cuda_update_runs_on_the_device_and_learns_what_the_cpu_does(script, env
         args.policy_noise = 0.0  # the devices draw different noise: compare the noise-free update
         slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
         for index in (1, 0):
-            metrics = script.update(tank_batch(envs, device), nets, *slices, args, index)
+            metrics = script.update(tank_batch(envs, device), nets, *slices, args, *counted(script, index))
         assert all(value.device.type == device for value in metrics.values())
         results.append(parameters(nets))
     for on_gpu, on_cpu in zip(*results):

@@ -8,11 +8,11 @@ import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from cleanrl_marl.envs import EpisodeStats
-from cleanrl_marl.training import NON_NEGATIVE, POSITIVE, Every, RunLog, check_args
+from cleanrl_marl.training import NON_NEGATIVE, POSITIVE, UNIT, Every, RunLog, check_args
 
 
 def args_of(**changes):
-    values = {name: 1 for name in POSITIVE} | {name: 0 for name in NON_NEGATIVE}
+    values = {name: 1 for name in POSITIVE} | {name: 0 for name in NON_NEGATIVE} | {name: 0.5 for name in UNIT}
     values |= {"alpha": 0.5, "policy_noise": 0.2, "total_timesteps": 100, "log_interval": 40}
     return types.SimpleNamespace(**{**values, **changes})
 
@@ -27,6 +27,13 @@ def test_check_args_names_the_flag_out_of_its_range():
         check_args(args_of(policy_noise=-0.1), non_negative=("policy_noise",))
     with pytest.raises(ValueError, match=r"--alpha must be in \[0, 1\], got 1.5"):
         check_args(args_of(alpha=1.5), unit=("alpha",))
+    with pytest.raises(ValueError, match=r"--gamma must be in \[0, 1\], got 1.5"):
+        check_args(args_of(gamma=1.5))
+    with pytest.raises(ValueError, match="--critic-learning-rate must be positive, got nan"):
+        check_args(args_of(critic_learning_rate=float("nan")))  # NaN fails every range
+    check_args(args_of(max_cycles=None))  # an optional flag not given
+    with pytest.raises(ValueError, match="--max-cycles must be positive, got 0"):
+        check_args(args_of(max_cycles=0))
 
 
 def test_every_is_due_once_per_multiple_and_never_at_zero():

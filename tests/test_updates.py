@@ -40,8 +40,9 @@ def critics_of(script, nets, targets=False) -> list:
 
 
 def update(script, nets, args, update_index, batch=None):
+    index = () if script is maddpg else (update_index,)  # MADDPG has no policy delay: every update is alike
     return script.update(make_batch(update_index) if batch is None else batch, nets, script.slices_of(OBS_SIZES),
-                         script.slices_of(ACTION_SIZES), args, update_index)
+                         script.slices_of(ACTION_SIZES), args, *index)
 
 
 def make_batch(seed=0, batch=16):
