@@ -36,7 +36,7 @@ from tank.tasks import TASKS, Task
 
 TEAMS = ("red", "blue")
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
-# the trained teams that ship with the project (how each was trained and how strong it is: README.md)
+# the trained teams that ship with the project (how each was trained and how strong it is: docs/tank.md#the-teams-that-ship)
 PRETRAINED = {"scoring": "tank_scoring_matd3.cleanrl_model", "battle": "tank_battle_matd3.cleanrl_model"}
 
 
