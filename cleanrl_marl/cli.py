@@ -10,7 +10,7 @@
   the ranges in :func:`cleanrl_marl.training.check_args`, ``--opponent``'s grammar in
   :mod:`cleanrl_marl.opponents`, and what a flag names outside the registry (an env module, a scenario
   workbook, a folder of checkpoints) by making one env copy from it, so that the script's own
-  ``make_env`` fails on no flag.
+  ``make_env`` fails on no flag; the recorded games of ``--demonstrations`` are read and checked against that env.
 
 A value of the wrong type (``--seed abc``) is tyro's to report: it names the flag and the value.
 Other commands use :func:`one_line_errors` for the same format (``error: <flag or file>: <what is wrong>``).
@@ -119,6 +119,24 @@ def check_named_files(args: Any) -> None:
     for flag, probe_options in probes.items():
         with one_line_errors(flag):
             make_env(args.env, 1, **probe_options).close()
+    if getattr(args, "demonstrations", None) is not None:
+        check_demonstrations(args, {**options, "opponent": None})
+
+
+def check_demonstrations(args: Any, options: dict[str, Any]) -> None:
+    """:func:`fail`, naming ``--demonstrations`` and the file, unless the flag's folder holds recorded games that all
+    fit the run (:func:`cleanrl_marl.demonstrations.read_demonstrations`), read with one env copy made with ``options``."""
+    from cleanrl_marl.demonstrations import FLAG, check_room, read_demonstrations  # torch and tank: only when asked
+    from cleanrl_marl.envs import env_spec
+
+    with one_line_errors(FLAG):
+        envs = make_env(args.env, 1, **options)
+        try:
+            transitions = read_demonstrations(args.demonstrations, envs, args.env, args.scenario,
+                                              env_spec(args.env).applies_action_mask(args.action_mask))
+        finally:
+            envs.close()
+        check_room(len(transitions.obs), -(-args.buffer_size // args.num_envs) * args.num_envs, args.num_envs)
 
 
 def parse_args(args_class: type[ArgsT], algorithm: str, argv: Sequence[str] | None = None, *,

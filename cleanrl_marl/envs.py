@@ -262,7 +262,7 @@ class VecEnv:
             )
             self._episode_returns[done] = 0.0
             self._episode_lengths[done] = 0
-        return observations, self._training_rewards(rewards), terminations, truncations, infos
+        return observations, self.training_rewards(rewards), terminations, truncations, infos
 
     def get_state(self) -> dict[str, np.ndarray]:
         """A snapshot of every copy's full state (the batched MPE backend only; see ``batched_mpe``)."""
@@ -298,7 +298,8 @@ class VecEnv:
         return [((a - low) / half - 1.0).astype(np.float32)
                 for a, low, half in zip(env_actions, self.action_lows, self._half_ranges)]
 
-    def _training_rewards(self, rewards: np.ndarray) -> np.ndarray:
+    def training_rewards(self, rewards: np.ndarray) -> np.ndarray:
+        """The env's per-agent rewards (N, num_agents) as the agents are trained on them (``reward_mode``)."""
         if self.reward_mode == "sum":
             return np.repeat(rewards.sum(axis=1, keepdims=True), self.num_agents, axis=1).astype(np.float32)
         return np.asarray(rewards, dtype=np.float32)

@@ -55,7 +55,7 @@ from tank.tasks import TASKS
 LEAGUE_TASKS = tuple(name for name, task in TASKS.items() if task.default_opponent is not None)  # two teams
 PRETRAINED_PLAYERS = tuple(f"pretrained:{name}" for name in sorted(PRETRAINED))
 # start states that no training, selection or measure here uses (10,000: the GIFs, 20,000: the measures,
-# 30,000: choosing the shipped teams, 40,000 and 50,000: the people's battle)
+# 30,000: choosing the shipped teams, 40,000 and 50,000: the people's battle, 70,000: the teammates measure)
 FIRST_SEED = 60_000
 ORDINAL_SIGMAS = 3.0  # the ordinal is mu - 3 sigma: openskill's default
 # openskill's ranks: the lower wins, equal ranks tie

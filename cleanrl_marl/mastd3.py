@@ -15,6 +15,7 @@ from cleanrl_marl import mastd3_fast
 from cleanrl_marl.buffers import ReplayBuffer, encoder_inputs, keep_freed_memory, slices_of
 from cleanrl_marl.checkpoints import policy_from_actors, run_env_options, save_checkpoint
 from cleanrl_marl.cli import parse_args
+from cleanrl_marl.demonstrations import add_demonstrations
 from cleanrl_marl.envs import make_env
 from cleanrl_marl.evaluation import Evaluation
 from cleanrl_marl.training import Every, RunLog, torch_device
@@ -102,6 +103,8 @@ class Args:
     """the number of episodes of each evaluation"""
     checkpoint_interval: int = 0
     """env steps between checkpoints in `runs/{run_name}/checkpoints/` (for the Q-bias tool, docs/qbias.md; 0: none)"""
+    demonstrations: Optional[str] = None
+    """tank ids: a folder of recorded games (.npz, `python -m tank.play --record`): the trained team's transitions go into the replay buffer first (docs/envs.md#demonstrations)"""
 
 
 class Encoder(nn.Module):
@@ -399,6 +402,7 @@ if __name__ == "__main__":
         })
 
     rb = ReplayBuffer.for_envs(args.buffer_size, envs, device)  # each observation once, tank images as bits
+    add_demonstrations(rb, envs, args)  # --demonstrations: the recorded games' transitions first
     # TensorBoard (CleanRL's keys) and the terminal; the run folder is made only once the env and the networks
     # exist, so a bad --env leaves nothing behind
     log = RunLog(run_name, args, envs.agents)

@@ -6,9 +6,12 @@
     python -m cleanrl_marl.play aivai runs/tank_scoring__matd3__1__1700000000/matd3.cleanrl_model   # watch
     python -m cleanrl_marl.play aivai --pretrained scoring          # watch the team that ships with the project
     python -m cleanrl_marl.play pvai                                # you against the battle team that ships
+    python -m cleanrl_marl.play pvai --teammates bot:easy           # your other tanks: the easy bot
 
 ``pvai``: you (WASD + SPACE, ``--human-team``, blue by default) against the checkpoint's team in a
-window; without a checkpoint, against the battle team that ships with the project. ``aivai``: the first checkpoint drives red, the second (if given) blue, else the scripted
+window; without a checkpoint, against the battle team that ships with the project. Your other tanks
+(``--teammates``) are driven by the same team by default, playing your side (tank k by its actor k; on
+blue through ``mirror_blue``'s view), or by another checkpoint file, or a scripted bot (``bot:easy``, ...). ``aivai``: the first checkpoint drives red, the second (if given) blue, else the scripted
 bot (``--difficulty``) does. Any other option goes to ``python -m tank.play`` (``--seed``,
 ``--record``, ``--fps``, ``--rounds``, ``--max-steps``, ...); pvai is a match of rounds that
 starts paused (ENTER). The task and scenario are the checkpoint's, and
@@ -32,12 +35,29 @@ import torch
 from cleanrl_marl.checkpoints import Checkpoint, CheckpointError, load_checkpoint, run_env_options
 from cleanrl_marl.envs import REGISTRY, env_spec, make_env
 from cleanrl_marl.evaluation import INFERENCE_THREADS
+from cleanrl_marl.flags import close_match
+from tank.lineup import TEAMMATE_BOTS
 from tank.tasks import TASKS, Task
 
 TEAMS = ("red", "blue")
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 # the trained teams that ship with the project (how each was trained and how strong it is: docs/tank.md#the-teams-that-ship)
 PRETRAINED = {"scoring": "tank_scoring_matd3.cleanrl_model", "battle": "tank_battle_matd3.cleanrl_model"}
+# pvai's --teammates: the opponent's checkpoint, a scripted bot, standing still, or a checkpoint file
+TEAMMATE_CHOICES = ("checkpoint", *TEAMMATE_BOTS, "idle")
+
+
+def teammates_checkpoint(value: str, opponent: str) -> str | None:
+    """The checkpoint file that ``--teammates value`` names (``opponent``'s for "checkpoint"), or None for a bot
+    or "idle"; a value that is none of them raises ValueError, one line."""
+    if value == "checkpoint":
+        return opponent
+    if value in TEAMMATE_CHOICES:
+        return None
+    if not Path(value).exists() and not value.endswith(".cleanrl_model"):  # no file, nor a checkpoint's name
+        raise ValueError(f"--teammates: {value}: no such file, nor one of {', '.join(TEAMMATE_CHOICES)}"
+                         f"{close_match(value, TEAMMATE_CHOICES)}")
+    return value
 
 
 def pretrained_path(name: str) -> Path:
@@ -134,6 +154,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--pretrained", metavar="NAME", help=f"a team that ships with the project instead of a "
                         f"checkpoint file, first in the list: {', '.join(sorted(PRETRAINED))}")
     parser.add_argument("--human-team", choices=TEAMS, default="blue", help="pvai: your team (default blue)")
+    parser.add_argument("--teammates", metavar="WHO", help="pvai: who drives your other tanks: checkpoint (the "
+                        "opponent's team, playing your side: the default), a checkpoint file, "
+                        f"{', '.join(TEAMMATE_BOTS)} or idle")
     parser.add_argument("--torch-threads", type=int, default=INFERENCE_THREADS,
                         help=f"torch threads of the trained teams (default {INFERENCE_THREADS}: smooth beside a training run)")
     args, tank_options = parser.parse_known_args(argv)
@@ -153,21 +176,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     if len(args.checkpoints) > (1 if args.mode == "pvai" else 2):
         parser.error(f"{args.mode} takes {'one checkpoint' if args.mode == 'pvai' else 'one or two checkpoints'}, "
                      f"got {len(args.checkpoints)}")
+    if args.teammates is not None and args.mode != "pvai":
+        print("error: --teammates: only pvai has a person's team (aivai: no teammates)", file=sys.stderr)
+        return 2
+    teammates_path = None
     if args.mode == "pvai":
         mode_argv, teams = ["--mode", "pvb", "--human-team", args.human_team], [TEAMS[1 - TEAMS.index(args.human_team)]]
+        try:
+            teammates_path = teammates_checkpoint(args.teammates or "checkpoint", args.checkpoints[0])
+        except ValueError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        if teammates_path is None:
+            mode_argv += ["--teammates", args.teammates]
     else:
         mode_argv, teams = ["--mode", "bvb"], TEAMS[: len(args.checkpoints)]
+    paths = dict(zip(teams, args.checkpoints))
+    if teammates_path is not None:  # the person's team: its checkpoint drives the tanks the person does not
+        paths[args.human_team] = teammates_path
     try:
-        checkpoints = [load_checkpoint(path) for path in args.checkpoints]
-        check_drivers(dict(zip(teams, checkpoints)))
+        loaded = {path: load_checkpoint(path) for path in dict.fromkeys(paths.values())}
+        drivers = {team: loaded[path] for team, path in paths.items()}
+        check_drivers(drivers)
     except CheckpointError as error:  # a file that cannot drive its team: one line
         print(f"error: {error}", file=sys.stderr)
         return 2
-    policy_factories = {
-        team: checkpoint_policy_factory(checkpoint, f"{checkpoint.info['algorithm']} {Path(path).name}")
-        for team, checkpoint, path in zip(teams, checkpoints, args.checkpoints)
-    }
-    return tank_play.main([*_tank_argv(checkpoints[0]), *mode_argv, *tank_options], policy_factories=policy_factories)
+    factories = {team: checkpoint_policy_factory(drivers[team], f"{drivers[team].info['algorithm']} "
+                                                                f"{Path(path).name}")
+                 for team, path in paths.items()}
+    teammates_factory = factories.pop(args.human_team) if teammates_path is not None else None
+    return tank_play.main([*_tank_argv(drivers[teams[0]]), *mode_argv, *tank_options], policy_factories=factories,
+                          teammates_factory=teammates_factory)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,13 @@
 """Shared test set-up."""
 
+import os
+import tempfile
+
 import pytest
 import torch
+
+# a game in a window is recorded by default (tank.play): the tests' games go to a folder of their own
+os.environ["TANK_GAMES_DIR"] = tempfile.mkdtemp(prefix="tank-test-games-")
 
 
 @pytest.fixture(autouse=True)

@@ -7,14 +7,21 @@ package.module:factory`` on the command line, or ``main(argv, policy_factories={
 factory})`` from code. A game is a match of ``--rounds`` rounds (tank.match). The pieces:
 tank.episode (the episode loop), tank.window (the window), tank.match (rounds, tally, the
 window's phases), tank.lineup (who drives each team), tank.summary (the terminal summary).
+
+A game played or watched in a window is recorded by default, each round its own file, in ``games/``
+under the current folder (``$TANK_GAMES_DIR`` names another), named by the date and time it started:
+``games/2026-12-24_01-52-07_pvb_round1.npz`` ...; ``--record FILE`` names the file, ``--no-record``
+records nothing, and a headless run records only with ``--record``.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +29,7 @@ from .bots import DEFAULT_DIFFICULTY, DIFFICULTIES
 from .controllers import PolicyError, PolicyFactory, check_policy_factory, describe, load_policy_factory
 from .env import shipped_scenario
 from .episode import run_episode
-from .lineup import MODES, build_controllers, keyboard_teams, team_driver
+from .lineup import MODES, TEAMMATE_BOTS, build_controllers, keyboard_teams, team_driver
 from .match import Decision, Match, RoundEnd, round_banner
 from .recording import RecordingError, RecordTargetError, check_record_target
 from .rules import ScenarioError
@@ -39,6 +46,8 @@ HUMAN_FPS = 4
 WATCH_FPS = 8
 # rounds of a match: best of 3 for people; a bots-only run plays one episode unless asked
 DEFAULT_ROUNDS = {"pvp": 3, "pvb": 3, "bvb": 1}
+# where a game in a window is recorded when no --record names a file (games people play become training data)
+GAMES_DIR_VARIABLE, DEFAULT_GAMES_DIR = "TANK_GAMES_DIR", "games"
 
 
 def help_epilog() -> str:
@@ -79,8 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     add("--difficulty", choices=DIFFICULTIES, default=DEFAULT_DIFFICULTY,
         help=f"scripted bot level (default {DEFAULT_DIFFICULTY})")
     add("--human-team", choices=TEAM_NAMES, default="red", help="the player's team in pvb (default red)")
-    add("--teammates", choices=("bot", "idle"), default="bot",
-        help="who drives a player's unselected tanks (default bot)")
+    add("--teammates", choices=("bot", "idle", *TEAMMATE_BOTS), default="bot",
+        help="who drives a player's unselected tanks: bot (of --difficulty), bot:KIND or idle (default bot)")
     for team in TEAM_NAMES:
         add(f"--{team}-policy", metavar="MODULE:FACTORY",
             help=f"drive {team} with factory(agent, observation_space, action_space) -> policy")
@@ -102,7 +111,10 @@ def build_parser() -> argparse.ArgumentParser:
     add("--record", metavar="FILE",
         help="save the episode to FILE (.npz; load with tank.recording.load_episode; a match of several "
              "rounds: FILE_round1.npz, ...); checked before the game, and a game that stops early keeps "
-             "its steps in FILE.partial.npz")
+             "its steps in FILE.partial.npz; default: a game in a window is recorded (see --no-record)")
+    add("--no-record", action="store_true",
+        help=f"record nothing (by default a game in a window is recorded in {DEFAULT_GAMES_DIR}/, or "
+             f"${GAMES_DIR_VARIABLE}, as DATE_TIME_MODE_roundN.npz)")
     add("--record-state", action="store_true", help="also record env.state() at every step")
     add("--headless", "--no-window", action="store_true",
         help="no window (only with --mode bvb: bots and policies), for tests and data collection")
@@ -147,8 +159,7 @@ def _policies(parser: argparse.ArgumentParser, args: argparse.Namespace,
             check_policy_factory(factory, f"policy_factories[{team!r}]")
         except PolicyError as error:
             parser.error(str(error))
-        name = f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', type(factory).__name__)}"
-        policies[team] = (factory, name)
+        policies[team] = (factory, factory_name(factory))
     for team in TEAM_NAMES:
         spec = getattr(args, f"{team}_policy")
         if spec:
@@ -159,17 +170,31 @@ def _policies(parser: argparse.ArgumentParser, args: argparse.Namespace,
     return policies
 
 
-def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, PolicyFactory] | None = None) -> int:
+def factory_name(factory: PolicyFactory) -> str:
+    """What records and the legend call a policy factory: "module:qualname"."""
+    return f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', type(factory).__name__)}"
+
+
+def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, PolicyFactory] | None = None,
+         teammates_factory: PolicyFactory | None = None) -> int:
     """The ``python -m tank.play`` command; returns the exit status.
 
     ``policy_factories`` (team name -> ``factory(agent, observation_space, action_space) ->
     policy``) drives those teams from code, as ``--red-policy`` / ``--blue-policy`` do from
     the command line: e.g. ``main(["--mode", "bvb", "--headless"], policy_factories={"red": f})``.
+    ``teammates_factory`` drives the keyboard players' unselected tanks instead of ``--teammates``.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
-    record_to = checked_record_target(parser, args.record, args.record_state)
+    record_to = record_target(parser, args)
     policies = _policies(parser, args, policy_factories or {})
+    teammate_policy = None
+    if teammates_factory is not None:
+        try:
+            check_policy_factory(teammates_factory, "teammates_factory")
+        except PolicyError as error:
+            parser.error(str(error))
+        teammate_policy = (teammates_factory, factory_name(teammates_factory))
     task = TASKS[args.task]
     scenario_path = args.scenario if args.scenario is not None else shipped_scenario(task.scenario)
     try:
@@ -194,7 +219,8 @@ def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, Polic
 
     def lineup(seed: int | None) -> tuple[dict[str, Any], list[Any]]:
         return build_controllers(env, mode=args.mode, human_team=args.human_team, difficulty=args.difficulty,
-                                 teammates=args.teammates, seed=seed, policies=policies)
+                                 teammates=args.teammates, seed=seed, policies=policies,
+                                 teammate_policy=teammate_policy)
 
     try:
         controllers, humans = lineup(args.seed)
@@ -314,11 +340,41 @@ def checked_record_target(parser: argparse.ArgumentParser, record: str | None, r
         parser.error(f"--record {error}")
 
 
+def default_record_path(parser: argparse.ArgumentParser, options: argparse.Namespace) -> Path | None:
+    """Where a game is recorded when ``--record`` names no file: for a game in a window (not ``--headless``)
+    without ``--no-record``, a new name in the games folder (made if missing), the date and time and the mode
+    (``2026-12-24_01-52-07_pvb.npz``, ``..._2.npz`` if a game of the same second has a file); else None."""
+    if options.no_record or options.headless:
+        return None
+    folder = Path(os.environ.get(GAMES_DIR_VARIABLE) or DEFAULT_GAMES_DIR)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        parser.error(f"cannot make the games folder {folder} ({error.strerror or error}); "
+                     "name a file with --record FILE, or --no-record")
+    rounds = options.rounds if options.rounds is not None else DEFAULT_ROUNDS[options.mode]
+    stem = f"{datetime.now():%Y-%m-%d_%H-%M-%S}_{options.mode}"
+    path, copy = folder / f"{stem}.npz", 1
+    while any(round_record_path(path, n, rounds).exists() for n in range(1, rounds + 1)):
+        copy += 1  # never over a record kept already
+        path = folder / f"{stem}_{copy}.npz"
+    return path
+
+
+def record_target(parser: argparse.ArgumentParser, options: argparse.Namespace) -> Path | None:
+    """The file this game is recorded to (``--record``, else :func:`default_record_path`), checked as
+    :func:`checked_record_target` checks it; None when nothing is recorded."""
+    if options.no_record and options.record is not None:
+        parser.error("--no-record and --record FILE: choose one")
+    record = options.record if options.record is not None else default_record_path(parser, options)
+    return checked_record_target(parser, None if record is None else str(record), options.record_state)
+
+
 def check_record_option(parser: argparse.ArgumentParser, argv: Sequence[str]) -> None:
     """Check the ``--record FILE`` among ``argv``, options for this tool, as `main` will, before a
     tool that passes them on does its own slow setup; ``parser.error`` (that tool's) if it fails."""
     options, _ = build_parser().parse_known_args(argv)
-    checked_record_target(parser, options.record, options.record_state)
+    record_target(parser, options)
 
 
 def _notes(error: BaseException) -> str:

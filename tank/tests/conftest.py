@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,8 @@ from tank.workbook import load_scenario, write_scenario
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+# a game in a window is recorded by default (tank.play): the tests' games go to a folder of their own
+os.environ["TANK_GAMES_DIR"] = tempfile.mkdtemp(prefix="tank-test-games-")
 
 # text map characters -> workbook codes ('r' / 'b' are bases)
 _CODES = {"r": "RB", "b": "BB"}
