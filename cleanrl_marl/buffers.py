@@ -46,6 +46,12 @@ def keep_freed_memory() -> None:
     libc.mallopt(m_trim_threshold, 2**30)
 
 
+def whole_steps(capacity: int, num_envs: int) -> int:
+    """The rows a buffer of ``capacity`` transitions holds: whole steps of ``num_envs`` rows (the next observation
+    of a row is ``num_envs`` rows on)."""
+    return -(-capacity // num_envs) * num_envs
+
+
 class StoredObservations(NamedTuple):
     """A sampled batch of joint observations with binary parts (tank), as the buffer stores them, on the device.
 
@@ -78,7 +84,7 @@ class ReplayBuffer:
 
     def __init__(self, capacity: int, observation_sizes: Sequence[int], binary_shape: Sequence[int] | None,
                  joint_action_size: int, n_agents: int, num_envs: int, device: str | torch.device):
-        capacity = -(-capacity // num_envs) * num_envs  # whole steps: the next observation is num_envs rows on
+        capacity = whole_steps(capacity, num_envs)
         if binary_shape is not None and len(set(observation_sizes)) > 1:
             raise ValueError(f"binary observation parts need one observation size for all agents; "
                              f"got {list(observation_sizes)}")

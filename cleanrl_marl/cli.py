@@ -127,7 +127,7 @@ def check_demonstrations(args: Any, options: dict[str, Any]) -> None:
     """:func:`fail`, naming ``--demonstrations`` and the file, unless the flag's folder holds recorded games that all
     fit the run (:func:`cleanrl_marl.demonstrations.read_demonstrations`), read with one env copy made with ``options``."""
     from cleanrl_marl.demonstrations import FLAG, check_room, read_demonstrations  # torch and tank: only when asked
-    from cleanrl_marl.envs import env_spec
+    from cleanrl_marl.buffers import whole_steps
 
     with one_line_errors(FLAG):
         envs = make_env(args.env, 1, **options)
@@ -136,7 +136,7 @@ def check_demonstrations(args: Any, options: dict[str, Any]) -> None:
                                               env_spec(args.env).applies_action_mask(args.action_mask))
         finally:
             envs.close()
-        check_room(len(transitions.obs), -(-args.buffer_size // args.num_envs) * args.num_envs, args.num_envs)
+        check_room(len(transitions.obs), whole_steps(args.buffer_size, args.num_envs), args.num_envs)
 
 
 def parse_args(args_class: type[ArgsT], algorithm: str, argv: Sequence[str] | None = None, *,

@@ -135,11 +135,13 @@ def check_drivers(drivers: dict[str, Checkpoint]) -> None:
         envs = make_env(first.env_id, 1, scenario=scenario, controlled_teams=tuple(drivers))
     except ValueError:  # a scenario, or a team it has no tanks of: tank.play refuses them with its own message
         return
-    for team, checkpoint in drivers.items():
-        mine = [j for j, agent in enumerate(envs.agents) if agent.startswith(team + "_")]
-        checkpoint.check_fits(f"the {team} team of {scenario or 'the shipped map'}",
-                              [envs.observation_sizes[j] for j in mine], [envs.action_sizes[j] for j in mine])
-    envs.close()
+    try:
+        for team, checkpoint in drivers.items():
+            mine = [j for j, agent in enumerate(envs.agents) if agent.startswith(team + "_")]
+            checkpoint.check_fits(f"the {team} team of {scenario or 'the shipped map'}",
+                                  [envs.observation_sizes[j] for j in mine], [envs.action_sizes[j] for j in mine])
+    finally:
+        envs.close()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

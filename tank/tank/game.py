@@ -138,6 +138,8 @@ class Game:
         self._start = self._start_map()
         # the distance tables with every base standing, the start of every episode (built once)
         self._start_distances = self._distance_tables(self._base_tiles)
+        # the tables by the set of bases still standing: a few sets at most, each measured once per game object
+        self._distances_by_standing = {frozenset(self._base_tiles): self._start_distances}
         self._distance_arrays, self._distance_rows, self._enemy_base_rows = self._start_distances
         self.rng = np.random.default_rng()
 
@@ -332,8 +334,10 @@ class Game:
         """Rule ``path_distance``: a base fell, and paths may now cross its ruin. The distance tables are
         measured again around the bases still standing, and so are the distances that the next step's
         shaping starts from: a tank is shaped only for its own moves, never for a change of the map."""
-        standing = {(base.row, base.col) for base in self.bases if base.alive}
-        self._distance_arrays, self._distance_rows, self._enemy_base_rows = self._distance_tables(standing)
+        standing = frozenset((base.row, base.col) for base in self.bases if base.alive)
+        if standing not in self._distances_by_standing:
+            self._distances_by_standing[standing] = self._distance_tables(standing)
+        self._distance_arrays, self._distance_rows, self._enemy_base_rows = self._distances_by_standing[standing]
         self._measure_point_distances()
         self._point_distance = [self._nearest_point_distance(t) for t in self.tanks]
         self._base_distance = [self.enemy_base_distance(t) for t in self.tanks]
@@ -667,8 +671,9 @@ def path_distances(scenario: Scenario, point: tuple[int, int], bases) -> np.ndar
     ``height * width`` on tiles from which no such path reaches ``point``."""
     height, width = scenario.height, scenario.width
     walls = (scenario.terrain == STONE).tolist()
-    for r, c in bases:
-        walls[r][c] = True
+    for where in bases:
+        if where is not None:  # a team without a base
+            walls[where[0]][where[1]] = True
     distance = [[height * width] * width for _ in range(height)]
     distance[point[0]][point[1]] = 0
     frontier = [point]

@@ -186,7 +186,6 @@ def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, Polic
     """
     parser = build_parser()
     args = parser.parse_args(argv)
-    record_to = record_target(parser, args)
     policies = _policies(parser, args, policy_factories or {})
     teammate_policy = None
     if teammates_factory is not None:
@@ -203,6 +202,7 @@ def main(argv: Sequence[str] | None = None, policy_factories: Mapping[str, Polic
         parser.error(str(error))
     teams_present = tuple(t for t in (0, 1) if scenario.spawns[t])
     _check_args(parser, args, teams_present, set(policies))
+    record_to = record_target(parser, args)  # after the checks: a bad command leaves no games/ folder behind
     rounds = args.rounds if args.rounds is not None else DEFAULT_ROUNDS[args.mode]
     fps = args.fps if args.fps is not None else (WATCH_FPS if args.mode == "bvb" else HUMAN_FPS)
     if record_to is not None:  # every round's file of the match, before anything is played

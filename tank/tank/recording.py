@@ -410,6 +410,8 @@ def _cast(array: np.ndarray, dtype: np.dtype) -> np.ndarray:
 def _within(array: np.ndarray, bounds: Any, where: str, field: str) -> np.ndarray:
     """``array`` if it is finite and within ``bounds`` (low, high; numbers or arrays broadcast to
     its shape), else RecordingError naming ``field`` and the first element that is not."""
+    if np.isfinite(array).all() and (bounds is None or ((array >= bounds[0]) & (array <= bounds[1])).all()):
+        return array  # the usual case, without the broadcasts the message below needs
     bad = ~np.isfinite(array)
     low = high = None
     if not bad.any() and bounds is not None:
@@ -671,7 +673,7 @@ class EpisodeRecorder:
         """The (N, *obs_shape) row of one time, and which agents it observes."""
         template = self._obs_template
         assert template is not None
-        rows = np.stack([template] * len(self.agents))
+        rows = np.broadcast_to(template, (len(self.agents), *template.shape)).copy()
         observed = np.zeros(len(self.agents), dtype=np.bool_)
         for agent, obs in observations.items():
             field = f"observations[{agent!r}]"
