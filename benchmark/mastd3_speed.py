@@ -38,7 +38,7 @@ def load_script(name_or_path: str):
 
 
 def build(script):
-    """Args and Networks the way the script's main builds them (MPE: no encoder)."""
+    """Args, Networks and the seed's generators the way the script's main builds them (MPE: no encoder, one seed)."""
     torch.manual_seed(0)
     args = script.Args(batch_size=BATCH)
     n = len(OBS_SIZES)
@@ -49,31 +49,32 @@ def build(script):
         torch.optim.Adam([p for a in actors for p in a.parameters()], lr=args.actor_learning_rate),
         torch.optim.Adam([p for c in critics for p in c.parameters()], lr=args.critic_learning_rate),
     )
-    return args, nets
+    return args, nets, script.seed_generators([0])
 
 
 def batch_tensors():
+    """A batch of one seed, (seeds, B, ...) as `SeedReplayBuffers.sample` makes it."""
     g = torch.Generator().manual_seed(0)
     joint_obs, joint_actions = sum(OBS_SIZES), sum(ACTION_SIZES)
-    return (torch.randn(BATCH, joint_obs, generator=g), torch.randn(BATCH, joint_obs, generator=g),
-            torch.rand(BATCH, joint_actions, generator=g) * 2 - 1, torch.randn(3, BATCH, generator=g),
-            torch.zeros(3, BATCH))
+    return (torch.randn(1, BATCH, joint_obs, generator=g), torch.randn(1, BATCH, joint_obs, generator=g),
+            torch.rand(1, BATCH, joint_actions, generator=g) * 2 - 1, torch.randn(1, 3, BATCH, generator=g),
+            torch.zeros(1, 3, BATCH))
 
 
 def time_updates(labels_and_scripts, rounds: int, updates: int) -> dict[str, list[float]]:
     """Seconds per update, one value per round, for each script."""
     learners = {label: (script, *build(script)) for label, script in labels_and_scripts}
     batch = batch_tensors()
-    slices = {label: (s.slices_of(OBS_SIZES), s.slices_of(ACTION_SIZES)) for label, (s, _, _) in learners.items()}
-    for label, (script, args, nets) in learners.items():  # warm-up: allocator, lazy init
+    slices = {label: (s.slices_of(OBS_SIZES), s.slices_of(ACTION_SIZES)) for label, (s, *_) in learners.items()}
+    for label, (script, args, nets, generators) in learners.items():  # warm-up: allocator, lazy init
         for k in range(4):
-            script.update(batch, nets, *slices[label], args, k)
+            script.update(batch, nets, *slices[label], args, k, generators)
     times: dict[str, list[float]] = {label: [] for label in learners}
     for _ in range(rounds):
-        for label, (script, args, nets) in learners.items():
+        for label, (script, args, nets, generators) in learners.items():
             start = time.perf_counter()
             for k in range(updates):
-                script.update(batch, nets, *slices[label], args, k)
+                script.update(batch, nets, *slices[label], args, k, generators)
             times[label].append((time.perf_counter() - start) / updates)
     return times
 
@@ -81,14 +82,14 @@ def time_updates(labels_and_scripts, rounds: int, updates: int) -> dict[str, lis
 def profile_update(script, updates: int = 10) -> None:
     from torch.profiler import ProfilerActivity, profile
 
-    args, nets = build(script)
+    args, nets, generators = build(script)
     batch = batch_tensors()
     slices = script.slices_of(OBS_SIZES), script.slices_of(ACTION_SIZES)
     for k in range(2):
-        script.update(batch, nets, *slices, args, k)
+        script.update(batch, nets, *slices, args, k, generators)
     with profile(activities=[ProfilerActivity.CPU]) as prof:
         for k in range(updates):
-            script.update(batch, nets, *slices, args, k)
+            script.update(batch, nets, *slices, args, k, generators)
     print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=20))
 
 

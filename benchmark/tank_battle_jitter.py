@@ -22,16 +22,16 @@ import numpy as np
 import torch
 
 from cleanrl_marl.checkpoints import load_checkpoint
+from cleanrl_marl.envs import tank_task
 from cleanrl_marl.evaluation import INFERENCE_THREADS, make_eval_env, outcome_rates, rollout
 from cleanrl_marl.opponents import BOT_OPPONENTS
 from tank.env import shipped_scenario
-from tank.tasks import TASKS
 from tank.workbook import load_scenario
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("checkpoints", nargs="+", help="tank_battle checkpoints (.cleanrl_model)")
+    parser.add_argument("checkpoints", nargs="+", help="tank battle checkpoints (.cleanrl_model)")
     parser.add_argument("--jitter", type=int, nargs="+", default=[0, 2], help="spawn_jitter values (tiles)")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=20_000)
@@ -41,7 +41,7 @@ def main() -> None:
     for path in args.checkpoints:
         checkpoint = load_checkpoint(path)
         for jitter in args.jitter:
-            trained_on = checkpoint.training_scenario() or shipped_scenario(TASKS["battle"].scenario)
+            trained_on = checkpoint.training_scenario() or shipped_scenario(tank_task(checkpoint.env_id).scenario)
             scenario = load_scenario(trained_on).replace_rules(spawn_jitter=jitter)
             for bot in args.bots:
                 envs = make_eval_env(checkpoint, args.episodes, scenario=scenario, opponent=bot)  # its mask as trained

@@ -6,10 +6,12 @@
     python benchmark/tank_training_speed.py --env simple_spread --threads 1 --reference /tmp/old   # MPE shapes
     python benchmark/tank_training_speed.py --profile       # + the split of a 20,000-step MATD3 run
 
-1. Update time: each script's ``update`` on one batch of 512 tank_scoring transitions (the
-   paper's network, 3 tanks; ``--env simple_spread``: batch 1024 of MPE's 3 agents) sampled from
-   the script's own replay buffer (30,000 random transitions; a reference checkout's scripts use
-   its own ``buffers.py``), and again with a new sample from the buffer for every update, as in a
+1. Update time: each script's ``update`` of one seed (networks and batch on a seed axis of 1;
+   ``benchmark/training_speed.py --seeds`` stacks more) on one batch of 512 tank_scoring
+   transitions (the paper's network, 3 tanks; ``--env simple_spread``: batch 1024 of MPE's 3
+   agents) sampled from the script's own replay buffer (30,000 random transitions; a reference
+   checkout's scripts use its own ``buffers.py`` and ``mastd3_fast.py``, with or without the seed
+   axis), and again with a new sample from the buffer for every update, as in a
    run (the ``+ sample`` columns: the buffer's share of the work counts too), interleaved
    over the scripts, the thread counts, the reference checkout's scripts (``--reference``, e.g.
    ``mkdir /tmp/old && git archive main | tar -x -C /tmp/old``) and a 2048 x 2048 float32 matmul,
@@ -30,6 +32,7 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
+import functools
 import importlib
 import importlib.util
 import inspect
@@ -59,29 +62,58 @@ def load_module(path: Path, name: str):
     return module
 
 
+REFERENCE_MODULES = ("buffers", "mastd3_fast")  # what the scripts' updates call outside their own file
+
+
+@functools.cache
+def reference_module(reference: Path, name: str):
+    """The other checkout's ``cleanrl_marl/{name}.py``, loaded once: all its scripts share it (and its classes)."""
+    return load_module(reference / "cleanrl_marl" / f"{name}.py", f"reference_{name}")
+
+
 def load_script(name: str, reference: Path | None = None):
-    """This checkout's script, or the one of another checkout: its own file and replay buffer (`buffers.py`, which
-    lays the batch out), this checkout's env layer and training bookkeeping."""
+    """This checkout's script, or the one of another checkout: its own file, replay buffer (`buffers.py`, which
+    lays the batch out) and `mastd3_fast.py` (where it has one), this checkout's env layer and training
+    bookkeeping."""
     if reference is None:
         return importlib.import_module(f"cleanrl_marl.{name}")
-    own_buffers = sys.modules["cleanrl_marl.buffers"]
-    sys.modules["cleanrl_marl.buffers"] = load_module(reference / "cleanrl_marl" / "buffers.py", "reference_buffers")
-    try:  # the script's `from cleanrl_marl.buffers import ...` takes the reference's
+    package = sys.modules["cleanrl_marl"]
+    theirs = {module: reference_module(reference, module) for module in REFERENCE_MODULES
+              if (reference / "cleanrl_marl" / f"{module}.py").exists()}
+    own = {module: importlib.import_module(f"cleanrl_marl.{module}") for module in theirs}
+
+    def install(modules):
+        # `from cleanrl_marl.buffers import ...` reads sys.modules, `from cleanrl_marl import mastd3_fast` the package
+        for module, code in modules.items():
+            sys.modules[f"cleanrl_marl.{module}"] = code
+            setattr(package, module, code)
+
+    install(theirs)
+    try:
         return load_module(reference / "cleanrl_marl" / f"{name}.py", f"reference_{name}")
     finally:
-        sys.modules["cleanrl_marl.buffers"] = own_buffers
+        install(own)
 
 
-def build_learner(script, envs, env_id: str = "tank_scoring"):
-    """The script's networks for `env_id`, the way its main block builds them."""
+def has_seed_axis(script) -> bool:
+    """Whether the script's networks, batches and buffer carry a leading seed axis (``--num-seeds``); a reference
+    checkout's scripts may predate it."""
+    return hasattr(script, "seed_generators")
+
+
+def build_learner(script, envs, env_id: str = "tank_scoring", generators=None):
+    """The script's networks for `env_id`, the way its main block builds them; with `generators` (the script's
+    `seed_generators`, one per seed) stacked for that many seeds, else one seed drawn from torch's global
+    generator (as a script without the seed axis draws it)."""
     args = script.Args(**TANK_TRAIN_DEFAULTS) if env_id.startswith("tank") else script.Args()
     n, layouts, joint_action = envs.num_agents, envs.observation_layouts, sum(envs.action_sizes)
+    seeds = {"generators": generators} if generators else {}
     actors = [script.Actor(envs.observation_sizes[j], envs.action_sizes[j], args.hidden_dim, layouts[j],
-                           args.encoder_width) for j in range(n)]
+                           args.encoder_width, **seeds) for j in range(n)]
     critic_names = [field.name for field in dataclasses.fields(script.Networks)
                     if field.name.startswith("qf") and not field.name.endswith("_target")]  # qf, or qf1 qf2 (qf3)
     critics = {name: script.Critics(n, envs.observation_sizes, joint_action, args.hidden_dim, layouts[0],
-                                    args.encoder_width) for name in critic_names}
+                                    args.encoder_width, **seeds) for name in critic_names}
     nets = script.Networks(
         actors=actors, target_actors=copy.deepcopy(actors), **critics,
         **{f"{name}_target": copy.deepcopy(critic) for name, critic in critics.items()},
@@ -91,11 +123,42 @@ def build_learner(script, envs, env_id: str = "tank_scoring"):
     return args, nets
 
 
+@dataclasses.dataclass
+class Learner:
+    """A script's networks and what its `update` takes besides the batch."""
+
+    script: object
+    args: object
+    nets: object
+    slices: tuple  # (observation slices, action slices)
+    generators: list | None  # one per seed of `nets`: the update's noise (None: a script without the seed axis)
+
+    def update(self, batch, index: int):
+        """One of the script's updates; `index` counts them, for a policy delay (MADDPG's update has none, nor
+        does it draw noise)."""
+        parameters = inspect.signature(self.script.update).parameters
+        return self.script.update(batch, self.nets, *self.slices, self.args,
+                                  *((index,) if "update_index" in parameters else ()),
+                                  *((self.generators,) if "generators" in parameters else ()))
+
+
+def make_learner(script, envs, env_id: str = "tank_scoring", generators=None) -> Learner:
+    """`build_learner`'s networks with their update's inputs; the noise of a one-seed learner from seed 0's
+    generator."""
+    args, nets = build_learner(script, envs, env_id, generators)
+    noise = (generators or script.seed_generators([0])) if has_seed_axis(script) else None
+    return Learner(script, args, nets, (script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)),
+                   noise)
+
+
 def filled_buffer(script, envs, tank: bool, size: int = 30_000):
-    """The script's own replay buffer holding `size` random transitions of `envs` (larger than the CPU caches):
-    tank observations binary (10% ones) with Gaussian unit features, MPE ones Gaussian."""
+    """The script's own replay buffer (one seed's) holding `size` random transitions of `envs` (larger than the
+    CPU caches): tank observations binary (10% ones) with Gaussian unit features, MPE ones Gaussian."""
     rng = np.random.default_rng(0)
-    buffer = script.ReplayBuffer.for_envs(size, envs, "cpu")
+    if has_seed_axis(script):
+        buffer = script.SeedReplayBuffers.for_envs(size, envs, 1, "cpu")
+    else:
+        buffer = script.ReplayBuffer.for_envs(size, envs, "cpu")
     n, copies, joint_action = envs.num_agents, envs.num_envs, sum(envs.action_sizes)
     binary = np.zeros(sum(envs.observation_sizes), bool)  # where the image planes are in a joint row
     for agent, layout in zip(slices_of(envs.observation_sizes), envs.observation_layouts):
@@ -109,19 +172,19 @@ def filled_buffer(script, envs, tank: bool, size: int = 30_000):
     return buffer
 
 
-def update(script, batch, nets, slices, args, index: int):
-    """One of the script's updates; ``index`` counts them, for a policy delay (MADDPG's update has none)."""
-    counted = "update_index" in inspect.signature(script.update).parameters
-    return script.update(batch, nets, *slices, args, *((index,) if counted else ()))
+def sample(script, buffer, batch_size: int, rng: np.random.Generator):
+    """A batch of `filled_buffer`'s buffer as the script takes it: on a seed axis of one where it has one."""
+    return buffer.sample(batch_size, [rng]) if has_seed_axis(script) else buffer.sample(batch_size, rng)
 
 
-def update_gflop(script, args, nets, batch, slices) -> float:
-    """GFLOP of one update, averaged over a critics-only and a critics + actors update (policy delay 2)."""
+def update_gflop(learner: Learner, batch) -> float:
+    """GFLOP (torch's FlopCounterMode: matmuls and convolutions) of one update of all the learner's seeds,
+    averaged over a critics-only and a critics + actors update (policy delay 2)."""
     total = 0.0
     for index in (0, 1):
         counter = FlopCounterMode(display=False)
         with counter:
-            update(script, batch, nets, slices, args, index)
+            learner.update(batch, index)
         total += counter.get_total_flops() / 1e9
     return total / 2
 
@@ -144,31 +207,29 @@ def time_updates(repeats: int, threads_options=(2,), reference: Path | None = No
     learners, buffers = {}, {}
     for tree, path in trees.items():
         for name in scripts:
-            torch.manual_seed(0)
+            torch.manual_seed(0)  # the same weights in both trees
             script = load_script(name, path)
-            args, nets = build_learner(script, envs, env_id)
-            slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
+            learner = make_learner(script, envs, env_id)
             if tree not in buffers:  # one per tree: the scripts of a tree share buffers.py
                 buffers[tree] = filled_buffer(script, envs, tank)
-            batch = buffers[tree].sample(batch_size, np.random.default_rng(1))  # what `update` is timed on
-            learners[(tree, name)] = (script, args, nets, slices, batch)
-    gflop = {key: update_gflop(script, args, nets, batch, slices)
-             for key, (script, args, nets, slices, batch) in learners.items()}
+            batch = sample(script, buffers[tree], batch_size, np.random.default_rng(1))  # what `update` is timed on
+            learners[(tree, name)] = (learner, batch)
+    gflop = {key: update_gflop(learner, batch) for key, (learner, batch) in learners.items()}
     times: dict[tuple, list[float]] = {}
     rng = np.random.default_rng(2)
     for _ in range(repeats):
         for threads in threads_options:
             torch.set_num_threads(threads)
             times.setdefault(("matmul", threads), []).append(matmul_seconds())
-            for key, (script, args, nets, slices, batch) in learners.items():
-                update(script, batch, nets, slices, args, 0)  # warm
+            for key, (learner, batch) in learners.items():
+                learner.update(batch, 0)  # warm
                 start = time.perf_counter()
                 for k in range(10):
-                    update(script, batch, nets, slices, args, k)
+                    learner.update(batch, k)
                 times.setdefault((*key, threads), []).append((time.perf_counter() - start) / 10)
                 start = time.perf_counter()
                 for k in range(10):  # as in a run: a new batch from the buffer for every update
-                    update(script, buffers[key[0]].sample(batch_size, rng), nets, slices, args, k)
+                    learner.update(sample(learner.script, buffers[key[0]], batch_size, rng), k)
                 times.setdefault((*key, threads, "sampled"), []).append((time.perf_counter() - start) / 10)
     load = os.getloadavg()
     print(f"\n## One update of all {envs.num_agents} agents' actors and critics, batch {batch_size}, {env_id}\n")
@@ -204,8 +265,8 @@ OP_GROUPS = [  # (group, aten ops), the first group that names an op takes it
     ("convolutions, backward", ("aten::convolution_backward",)),
     ("copies and layout (images, cat, expand)", ("aten::copy_", "aten::cat", "aten::contiguous", "aten::clone",
                                                  "aten::_to_copy", "aten::to")),
-    ("heads (batched matmuls)", ("aten::baddbmm", "aten::bmm")),
-    ("linear layers (matmuls)", ("aten::addmm", "aten::mm")),
+    # with the seed axis every linear layer is a batched matmul, as the heads are; without it, addmm and mm
+    ("linear layers and heads (matmuls)", ("aten::baddbmm", "aten::bmm", "aten::addmm", "aten::mm")),
     ("ReLU, forward and backward", ("aten::clamp_min", "aten::relu", "aten::relu_", "aten::threshold_backward",
                                     "aten::clamp_min_")),
 ]
@@ -219,18 +280,17 @@ def profile_update(script_name: str = "matd3", reference: Path | None = None, up
     envs = make_env("tank_scoring", 8)
     torch.manual_seed(0)
     script = load_script(script_name, reference)
-    batch = filled_buffer(script, envs, True).sample(512, np.random.default_rng(1))
-    args, nets = build_learner(script, envs)
-    slices = script.slices_of(envs.observation_sizes), script.slices_of(envs.action_sizes)
+    batch = sample(script, filled_buffer(script, envs, True), 512, np.random.default_rng(1))
+    learner = make_learner(script, envs)
     for k in range(2):
-        update(script, batch, nets, slices, args, k)
+        learner.update(batch, k)
     start = time.perf_counter()
     for k in range(updates):
-        update(script, batch, nets, slices, args, k)
+        learner.update(batch, k)
     wall = (time.perf_counter() - start) / updates
     with profile(activities=[ProfilerActivity.CPU]) as profiler:
         for k in range(updates):
-            update(script, batch, nets, slices, args, k)
+            learner.update(batch, k)
     events = profiler.key_averages()
     groups = {name: 0.0 for name, _ in OP_GROUPS}
     optimizer = sum(e.cpu_time_total for e in events if e.key.startswith("Optimizer.")) / updates / 1e3

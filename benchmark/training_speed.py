@@ -2,11 +2,18 @@
 
     python benchmark/training_speed.py                 # update timing + whole runs (a few minutes)
     python benchmark/training_speed.py --skip-runs     # update timing only
+    python benchmark/training_speed.py --skip-runs --seeds 1 5 20 --scripts matd3
+                                                       # the update's cost with 1, 5 and 20 seeds stacked
     python benchmark/training_speed.py --reference /tmp/old --scripts matd3 --configs batched:8
                                                        # whole runs against another checkout, interleaved
 
 1. Update time: one update of every agent (critics + actors) at batch 1024 for each script on
-   simple_spread, with 1 and 2 torch threads, in this process, alternating to share the noise.
+   simple_spread, with 1 and 2 torch threads (``--threads``), in this process, alternating to share
+   the noise. ``--seeds K [K ...]`` (default 1): networks of K seeds stacked on the scripts' seed
+   axis (``--num-seeds K``), updated on a batch of 1024 per seed, each K in the same alternation;
+   the table gives the ms per update and per seed-update, the GFLOP of one seed-update (torch's
+   ``FlopCounterMode``, matmuls, averaged over a critics-only and a critics + actors update) and
+   the GFLOP/s reached, so one run shows how an update's cost grows with the seeds stacked.
 2. Whole runs: each script as a subprocess on simple_spread for ``--steps`` env steps with the
    paper's schedule (25,600 warm-up steps, an update every 100 env steps), for the env backends
    and copy counts given; the scripts' own SPS (env steps / wall second, warm-up included) is read
@@ -18,7 +25,6 @@
 from __future__ import annotations
 
 import argparse
-import copy
 import importlib
 import os
 import re
@@ -30,53 +36,62 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from cleanrl_marl.envs import make_env
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from tank_training_speed import make_learner, update_gflop  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ["maddpg", "matd3", "m2atd3", "mastd3"]
+BATCH_SIZE = 1024  # per seed, the MPE default
 
 
-def build_learner(script, obs_sizes, action_sizes, batch_size):
-    """Networks and optimizers the way the scripts build them, for timing `script.update`."""
-    args = script.Args(batch_size=batch_size)
-    n = len(obs_sizes)
-    actors = [script.Actor(o, a, args.hidden_dim) for o, a in zip(obs_sizes, action_sizes)]
-    twin = hasattr(args, "policy_frequency")
-    critics = [script.Critics(n, obs_sizes, sum(action_sizes), args.hidden_dim) for _ in range(2 if twin else 1)]
-    nets = script.Networks(
-        actors, copy.deepcopy(actors), *critics, *copy.deepcopy(critics),
-        actor_optimizer=torch.optim.Adam([p for a in actors for p in a.parameters()], lr=args.actor_learning_rate),
-        q_optimizer=torch.optim.Adam([p for c in critics for p in c.parameters()], lr=args.critic_learning_rate),
-    )
-    return args, nets
+def random_batch(seeds: int, batch_size: int, joint_obs: int, joint_action: int, n_agents: int) -> tuple:
+    """Random transitions laid out as `SeedReplayBuffers.sample` gives them: obs and next_obs (seeds, B, joint_obs),
+    actions in [-1, 1] (seeds, B, joint_action), rewards and terminations (seeds, n_agents, B)."""
+    return (torch.randn(seeds, batch_size, joint_obs), torch.randn(seeds, batch_size, joint_obs),
+            torch.rand(seeds, batch_size, joint_action) * 2 - 1, torch.randn(seeds, n_agents, batch_size),
+            torch.zeros(seeds, n_agents, batch_size))
 
 
-def time_updates(threads_options=(1, 2), repeats=5, updates=40):
-    obs_sizes, action_sizes, batch = [18, 18, 18], [5, 5, 5], 1024
+def time_updates(scripts=SCRIPTS, seed_counts=(1,), threads_options=(1, 2), repeats=5, updates=40) -> dict:
+    """Median seconds of one update of every agent of K stacked seeds, per (script, K, threads), timed in turns."""
+    envs = make_env("simple_spread", 8)
+    learners, batches = {}, {}
+    for seeds in seed_counts:
+        batches[seeds] = random_batch(seeds, BATCH_SIZE, sum(envs.observation_sizes), sum(envs.action_sizes),
+                                      envs.num_agents)
+        for name in scripts:
+            script = importlib.import_module(f"cleanrl_marl.{name}")
+            generators = script.seed_generators(range(1, seeds + 1))  # seeds 1..K, as `--num-seeds K` draws them
+            learners[(name, seeds)] = make_learner(script, envs, "simple_spread", generators)
+    envs.close()
+    gflop = {key: update_gflop(learner, batches[key[1]]) for key, learner in learners.items()}  # all K seeds'
     results = {}
-    learners = {}
-    for name in SCRIPTS:
-        script = importlib.import_module(f"cleanrl_marl.{name}")
-        learners[name] = (script, *build_learner(script, obs_sizes, action_sizes, batch))
-    batch_tensors = (
-        torch.randn(batch, 54), torch.randn(batch, 54), torch.rand(batch, 15) * 2 - 1,
-        torch.randn(3, batch), torch.zeros(3, batch),
-    )
     for _ in range(repeats):
         for threads in threads_options:
             torch.set_num_threads(threads)
-            for name, (script, args, nets) in learners.items():
-                slices_o, slices_a = script.slices_of(obs_sizes), script.slices_of(action_sizes)
+            for (name, seeds), learner in learners.items():
                 start = time.perf_counter()
                 for k in range(updates):
-                    script.update(batch_tensors, nets, slices_o, slices_a, args, k)
+                    learner.update(batches[seeds], k)
                 elapsed = (time.perf_counter() - start) / updates
-                results.setdefault((name, threads), []).append(elapsed)
-    print("\n## One update of all 3 agents, batch 1024 (median of %d x %d updates)\n" % (repeats, updates))
-    print("| script | " + " | ".join(f"{t} thread(s) ms" for t in threads_options) + " | ratio 2/1 |")
-    print("|---|" + "---|" * (len(threads_options) + 1))
-    for name in SCRIPTS:
-        medians = [np.median(results[(name, t)]) * 1e3 for t in threads_options]
-        ratio = medians[-1] / medians[0]
-        print(f"| {name} | " + " | ".join(f"{m:.1f}" for m in medians) + f" | {ratio:.2f} |")
+                results.setdefault((name, seeds, threads), []).append(elapsed)
+    print(f"\n## One update of all {envs.num_agents} agents of every seed, batch {BATCH_SIZE} per seed "
+          f"(median of {repeats} x {updates} updates)\n")
+    print("`GFLOP per seed`: the update's matmul FLOPs (FlopCounterMode, averaged over a critics-only and a critics "
+          "+ actors update) over its seeds; `ms / seed`: its time over its seeds; `GFLOP/s`: all its seeds' FLOPs "
+          "over its time.\n")
+    columns = [f"{t} thread(s) {part}" for t in threads_options for part in ("ms", "ms / seed", "GFLOP/s")]
+    print("| script | seeds | GFLOP per seed | " + " | ".join(columns)
+          + f" | ratio {threads_options[-1]}/{threads_options[0]} |")
+    print("|---|---|---|" + "---|" * (len(columns) + 1))
+    for name in scripts:
+        for seeds in seed_counts:
+            medians = [np.median(results[(name, seeds, t)]) for t in threads_options]
+            cells = [f"{m * 1e3:.1f} | {m * 1e3 / seeds:.2f} | {gflop[(name, seeds)] / m:.1f}" for m in medians]
+            print(f"| {name} | {seeds} | {gflop[(name, seeds)] / seeds:.3f} | " + " | ".join(cells)
+                  + f" | {medians[-1] / medians[0]:.2f} |")
     return results
 
 
@@ -100,12 +115,24 @@ def main():
     parser.add_argument("--steps", type=int, default=150_000, help="env steps of each whole run")
     parser.add_argument("--skip-runs", action="store_true", help="only time the updates")
     parser.add_argument("--reference", type=Path, help="another checkout whose scripts run alternately, for ratios")
-    parser.add_argument("--scripts", nargs="+", default=SCRIPTS)
+    parser.add_argument("--scripts", nargs="+", default=SCRIPTS, help="the scripts of both parts")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1], metavar="K",
+                        help="seed counts stacked in the update timing (the scripts' --num-seeds)")
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2],
+                        help="torch thread counts of the update timing")
+    parser.add_argument("--repeats", type=int, default=5, help="turns of the update timing (its median)")
+    parser.add_argument("--updates", type=int, default=40, help="updates timed at each turn")
     parser.add_argument("--configs", nargs="+", default=["batched:8", "batched:1", "mpe2:8", "mpe2:1"],
                         help="backend:num_envs pairs for the whole runs")
     args = parser.parse_args()
+    for flag in ("seeds", "threads"):
+        if min(getattr(args, flag)) < 1:
+            parser.error(f"--{flag}: every count must be at least 1, got {min(getattr(args, flag))}")
+    for flag in ("repeats", "updates"):
+        if getattr(args, flag) < 1:
+            parser.error(f"--{flag}: must be at least 1, got {getattr(args, flag)}")
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads available")
-    time_updates()
+    time_updates(args.scripts, args.seeds, args.threads, args.repeats, args.updates)
     if args.skip_runs:
         return
     print(f"\n## Whole runs on simple_spread, {args.steps:,} env steps (warm-up 25,600 included), 1 torch thread\n")

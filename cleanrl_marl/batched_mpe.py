@@ -21,7 +21,7 @@ restore every copy exactly (the Q-bias tool rolls out from restored states).
 from __future__ import annotations
 
 import inspect
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -125,7 +125,8 @@ class _BatchedMPE:
     """What both tasks share: seeding, step counting, truncation, snapshots.
 
     Subclasses call this ``__init__`` with their agents and sizes, then allocate the state
-    arrays named in ``STATE`` (each shaped (num_envs, ...)), and implement ``_sample_state``,
+    arrays named in ``STATE`` (each shaped (num_envs, ...)), and implement ``_sample_state`` (from the
+    random generator it is given),
     ``_apply_actions`` (physics of one step), ``observations`` and ``_rewards``.
     """
 
@@ -140,7 +141,7 @@ class _BatchedMPE:
         self.action_sizes = list(action_sizes)
         self.action_lows = [np.zeros(size, dtype=np.float32) for size in self.action_sizes]
         self.action_highs = [np.ones(size, dtype=np.float32) for size in self.action_sizes]
-        self._rng = np.random.default_rng()
+        self._rngs = [np.random.default_rng()]  # one per group of copies (reset's seeds), in copy order
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
 
     @property
@@ -148,10 +149,18 @@ class _BatchedMPE:
         """Number of agents in every copy."""
         return len(self.agents)
 
-    def reset(self, seed: int | None = None) -> list[np.ndarray]:
-        """Re-sample every copy; with a seed, restart the random generator first."""
+    def reset(self, seed: int | Sequence[int] | None = None) -> list[np.ndarray]:
+        """Re-sample every copy; with a seed, restart the random generator first.
+
+        With several seeds the copies are that many equal groups in order, each drawn from its own generator:
+        group g is what an env of ``num_envs / len(seed)`` copies reset with ``seed[g]`` would be (the seeds of
+        a many-seed training run).
+        """
         if seed is not None:
-            self._rng = np.random.default_rng(seed)
+            seeds = [seed] if np.isscalar(seed) else list(seed)
+            if not seeds or self.num_envs % len(seeds):
+                raise ValueError(f"reset: {len(seeds)} seeds do not split {self.num_envs} copies into equal groups")
+            self._rngs = [np.random.default_rng(one) for one in seeds]
         self.reset_envs(np.ones(self.num_envs, dtype=bool))
         return self.observations()
 
@@ -163,9 +172,13 @@ class _BatchedMPE:
                 f"reset_envs: mask must be a bool array of shape ({self.num_envs},), "
                 f"got dtype {mask.dtype} shape {mask.shape}"
             )
-        if mask.any():
-            self._sample_state(mask)
-            self._steps[mask] = 0
+        group_size = self.num_envs // len(self._rngs)
+        for g, rng in enumerate(self._rngs):
+            group_mask = np.zeros_like(mask)
+            group_mask[g * group_size : (g + 1) * group_size] = mask[g * group_size : (g + 1) * group_size]
+            if group_mask.any():
+                self._sample_state(group_mask, rng)
+        self._steps[mask] = 0
 
     def step(self, actions: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
         """Step every copy once.
@@ -200,7 +213,7 @@ class _BatchedMPE:
         self._steps[...] = state["steps"]
 
     # Task-specific parts.
-    def _sample_state(self, mask: np.ndarray) -> None:
+    def _sample_state(self, mask: np.ndarray, rng: np.random.Generator) -> None:
         raise NotImplementedError
 
     def _apply_actions(self, actions: list[np.ndarray]) -> None:
@@ -247,11 +260,11 @@ class BatchedSimpleSpread(_BatchedMPE):
         self.agent_vel = np.zeros((self.num_envs, n, 2))
         self.landmark_pos = np.zeros((self.num_envs, n, 2))
 
-    def _sample_state(self, mask: np.ndarray) -> None:
+    def _sample_state(self, mask: np.ndarray, rng: np.random.Generator) -> None:
         count = int(mask.sum())
-        self.agent_pos[mask] = self._rng.uniform(-1.0, 1.0, (count, self.n, 2))
+        self.agent_pos[mask] = rng.uniform(-1.0, 1.0, (count, self.n, 2))
         self.agent_vel[mask] = 0.0
-        self.landmark_pos[mask] = self._rng.uniform(-1.0, 1.0, (count, self.n, 2))
+        self.landmark_pos[mask] = rng.uniform(-1.0, 1.0, (count, self.n, 2))
 
     def _apply_actions(self, actions: list[np.ndarray]) -> None:
         force = movement_force(np.stack(actions, axis=1))
@@ -310,15 +323,15 @@ class BatchedSimpleSpeakerListener(_BatchedMPE):
         self.goal = np.zeros(num_envs, dtype=np.intp)  # index of the listener's goal landmark
         self.message = np.zeros((num_envs, self.DIM_C))  # the speaker's state.c
 
-    def _sample_state(self, mask: np.ndarray) -> None:
+    def _sample_state(self, mask: np.ndarray, rng: np.random.Generator) -> None:
         count = int(mask.sum())
-        self.goal[mask] = self._rng.integers(self.NUM_LANDMARKS, size=count)
+        self.goal[mask] = rng.integers(self.NUM_LANDMARKS, size=count)
         self.landmark_colors[mask] = self.LANDMARK_COLORS
-        self.speaker_pos[mask] = self._rng.uniform(-1.0, 1.0, (count, 2))
-        self.listener_pos[mask] = self._rng.uniform(-1.0, 1.0, (count, 2))
+        self.speaker_pos[mask] = rng.uniform(-1.0, 1.0, (count, 2))
+        self.listener_pos[mask] = rng.uniform(-1.0, 1.0, (count, 2))
         self.listener_vel[mask] = 0.0
         self.message[mask] = 0.0
-        self.landmark_pos[mask] = self._rng.uniform(-1.0, 1.0, (count, self.NUM_LANDMARKS, 2))
+        self.landmark_pos[mask] = rng.uniform(-1.0, 1.0, (count, self.NUM_LANDMARKS, 2))
 
     def _apply_actions(self, actions: list[np.ndarray]) -> None:
         speaker_action, listener_action = actions

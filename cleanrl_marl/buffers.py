@@ -158,7 +158,10 @@ class ReplayBuffer:
     def sample(self, batch_size: int, rng: np.random.Generator) -> tuple[torch.Tensor | StoredObservations, ...]:
         """(obs, next_obs) as (B, joint_obs) tensors (MPE) or `StoredObservations` (tank), actions as (B, joint),
         (rewards, terminations) as (n_agents, B)."""
-        rows = rng.integers(0, self.size, size=batch_size)
+        return self.sample_rows(rng.integers(0, self.size, size=batch_size))
+
+    def sample_rows(self, rows: np.ndarray) -> tuple[torch.Tensor | StoredObservations, ...]:
+        """The transitions of the given buffer rows, as :meth:`sample` gives them."""
         next_rows = (rows + self.num_envs) % self.capacity
         next_dense, next_bits = self.dense[next_rows], self.bits[next_rows]  # copies: replaced below where needed
         newest_start = (self.pos - self.num_envs) % self.capacity
@@ -177,31 +180,94 @@ class ReplayBuffer:
                 as_tensor(self.rewards[rows]).T, as_tensor(self.terminations[rows]).T)
 
 
+class SeedReplayBuffers:
+    """The replay buffers of a run that trains several seeds at once: one buffer per seed, stored as one.
+
+    Seed k's buffer holds the transitions of its own group of env copies (``make_env(..., groups=K)``: copies
+    k * E to (k + 1) * E - 1) and is sampled with seed k's own generator, so each seed's batches are the ones its
+    run alone samples. The seeds' rows are interleaved in one :class:`ReplayBuffer` of K * E copies (a step's
+    rows: seed 0's E copies, then seed 1's, ...), so that a step is one write whatever K is: row i of seed k's
+    own buffer is row (i // E) * K * E + k * E + i % E of the store, and its next observation, E rows on in its
+    own buffer, is K * E rows on in the store. ``sample`` stacks the seeds' batches on a leading seed axis.
+    """
+
+    def __init__(self, capacity: int, observation_sizes: Sequence[int], binary_shape: Sequence[int] | None,
+                 joint_action_size: int, n_agents: int, num_envs: int, num_seeds: int, device: str | torch.device):
+        self.num_envs, self.num_seeds = num_envs, num_seeds  # each seed's env copies
+        self.capacity = whole_steps(capacity, num_envs)  # each seed's, as its run alone has it
+        self.store = ReplayBuffer(self.capacity * num_seeds, observation_sizes, binary_shape, joint_action_size,
+                                  n_agents, num_envs * num_seeds, device)
+
+    @classmethod
+    def for_envs(cls, capacity: int, envs, num_seeds: int, device: str | torch.device) -> "SeedReplayBuffers":
+        """One buffer of ``capacity`` transitions per seed for a `VecEnv` made with ``groups=num_seeds``."""
+        layout = envs.observation_layouts[0]
+        return cls(capacity, envs.observation_sizes, layout.image_shape if layout else None, sum(envs.action_sizes),
+                   envs.num_agents, envs.num_envs // num_seeds, num_seeds, device)
+
+    @property
+    def size(self) -> int:
+        """The transitions each seed's buffer holds."""
+        return self.store.size // self.num_seeds
+
+    def add(self, obs: np.ndarray, real_next_obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+            terminations: np.ndarray, episode_ended: np.ndarray) -> None:
+        """One step of every env copy (arrays (K * E, ...), as :meth:`ReplayBuffer.add`): seed k's rows into its buffer."""
+        self.store.add(obs, real_next_obs, actions, rewards, terminations, episode_ended)
+
+    def add_to_every_seed(self, obs: np.ndarray, real_next_obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+                          terminations: np.ndarray, episode_ended: np.ndarray) -> None:
+        """One step of E rows into every seed's buffer alike (recorded games, ``--demonstrations``)."""
+        every = lambda array: np.concatenate([array] * self.num_seeds)
+        self.store.add(every(obs), every(real_next_obs), every(actions), every(rewards), every(terminations),
+                       every(episode_ended))
+
+    def sample(self, batch_size: int, rngs: Sequence[np.random.Generator]) -> tuple:
+        """Each seed's batch from its buffer with its generator, as :meth:`ReplayBuffer.sample` gives it, stacked:
+        (seeds, B, ...) tensors (tank's observations a `StoredObservations` of such), (rewards, terminations)
+        (seeds, n_agents, B)."""
+        own_rows = np.stack([rng.integers(0, self.size, size=batch_size) for rng in rngs])  # (seeds, B), own order
+        seed_offsets = np.arange(self.num_seeds)[:, None] * self.num_envs
+        rows = (own_rows // self.num_envs) * self.store.num_envs + seed_offsets + own_rows % self.num_envs
+        obs, next_obs, actions, rewards, terminations = self.store.sample_rows(rows.reshape(-1))
+        by_seed = lambda x: x.unflatten(0, (self.num_seeds, batch_size))
+        if isinstance(obs, StoredObservations):
+            obs, next_obs = (StoredObservations(by_seed(o.dense), by_seed(o.binary)) for o in (obs, next_obs))
+        else:
+            obs, next_obs = by_seed(obs), by_seed(next_obs)
+        per_agent = lambda x: x.unflatten(1, (self.num_seeds, batch_size)).transpose(0, 1)  # (n, K * B) -> (K, n, B)
+        return obs, next_obs, by_seed(actions), per_agent(rewards), per_agent(terminations)
+
+
 def encoder_inputs(joint_obs: torch.Tensor | StoredObservations, obs_slices: Sequence[slice],
                    encoder: torch.nn.Module):
     """A sampled batch as the networks read it: (each agent's input for its actor, the critics' input).
 
-    MPE (`encoder` is the identity): slices of the joint observation (B, joint_obs), views. Tank (the scripts'
-    `Encoder`, with its `n_features`, `image_shape` and `seen_side`): each tank's unit features and image, the
-    images (the part the CNN sees, `Encoder.split`) made once per batch into one channels-last (B, H, W, C)
-    float block per tank, (n, B, C, H, W) in all. The CPU convolutions are faster on that layout, and every
-    encoder of the update reads the one block instead of copying a strided view of the rows at every call,
-    forward and backward (docs/matd3.md#tank). From the buffer's `StoredObservations` the block is made from
-    the bytes in one pass; from flat float rows (B, joint_obs) it is copied out of them. Either gives the
-    numbers every network reading the flat batch (`[joint_obs[:, s] for s in obs_slices], joint_obs`) gives
-    (tests/test_tank_update.py).
+    The batch has a leading seed axis (seeds, B, ...), as :class:`SeedReplayBuffers` gives it. MPE (`encoder`
+    is the identity): slices of the joint observation (seeds, B, joint_obs), views. Tank (the scripts'
+    `Encoder`, with its `n_features`, `image_shape` and `seen_side`): each tank's unit features (seeds, B, F)
+    and image, the images (the part the CNN sees, `Encoder.split`) made once per batch into one channels-last
+    float block, every seed's channels side by side as the encoders' grouped convolutions read them: per tank
+    (B, seeds * C, H, W) laid out (B, H, W, seeds * C). The CPU convolutions are faster on that layout, and
+    every encoder of the update reads the one block instead of copying a strided view of the rows at every
+    call, forward and backward (docs/matd3.md#tank). From the buffer's `StoredObservations` the block is made
+    from the bytes in one pass; from flat float rows (seeds, B, joint_obs) it is copied out of them. Either
+    gives the numbers every network reading the flat batch (`[joint_obs[..., s] for s in obs_slices],
+    joint_obs`) gives (tests/test_tank_update.py). The critics' input is (units (seeds, n, B, F), images
+    (n, B, seeds * C, H, W)).
     """
     if isinstance(encoder, torch.nn.Identity):
-        return [joint_obs[:, s] for s in obs_slices], joint_obs
+        return [joint_obs[..., s] for s in obs_slices], joint_obs
     n_agents = len(obs_slices)
-    if isinstance(joint_obs, StoredObservations):  # bytes, pixel-major: (B, n, H, W, C)
+    if isinstance(joint_obs, StoredObservations):  # bytes, pixel-major: (seeds, B, n, H, W, C)
         side = encoder.seen_side
-        units = joint_obs.dense.unflatten(1, (n_agents, encoder.n_features)).transpose(0, 1)  # (n, B, F), a view
-        images = joint_obs.binary[:, :, :side, :side].transpose(0, 1)  # (n, B, H, W, C), a view
+        units = joint_obs.dense.unflatten(2, (n_agents, encoder.n_features)).transpose(1, 2)  # (seeds, n, B, F), a view
+        images = joint_obs.binary[:, :, :, :side, :side].permute(2, 1, 3, 4, 0, 5)  # (n, B, H, W, seeds, C), a view
         images = images.to(units.dtype, memory_format=torch.contiguous_format)  # one pass: the view made floats
     else:
-        units, images = encoder.split(joint_obs.reshape(-1, joint_obs.shape[1] // n_agents))  # (B * n) rows, views
-        units, images = units.unflatten(0, (-1, n_agents)).transpose(0, 1), images.unflatten(0, (-1, n_agents))
-        images = images.permute(1, 0, 3, 4, 2).contiguous()  # (n, B, H, W, C)
-    images = images.permute(0, 1, 4, 2, 3)  # read as (n, B, C, H, W): channels-last
-    return [(units[j], images[j]) for j in range(n_agents)], (units, images)
+        seeds = joint_obs.shape[0]
+        units, images = encoder.split(joint_obs.reshape(seeds, -1, joint_obs.shape[2] // n_agents))  # (seeds, B * n)
+        units, images = units.unflatten(1, (-1, n_agents)).transpose(1, 2), images.unflatten(1, (-1, n_agents))
+        images = images.permute(2, 1, 4, 5, 0, 3).contiguous()  # (n, B, H, W, seeds, C)
+    images = images.flatten(-2).permute(0, 1, 4, 2, 3)  # read as (n, B, seeds * C, H, W): channels-last
+    return [(units[:, j], images[j]) for j in range(n_agents)], (units, images)

@@ -76,6 +76,23 @@ def policy_from_actors(actors: Sequence[Callable], device: str | torch.device = 
     return policy
 
 
+class OneSeed(torch.nn.Module):
+    """Seed ``k`` of a network that trains several seeds at once (the scripts' networks carry a leading seed axis
+    on every parameter and tensor) as a network of its own: a copy of its parameters, inputs and outputs without
+    the seed axis. What a checkpoint exports and an evaluation plays: the network of seed k's run alone."""
+
+    def __init__(self, module: torch.nn.Module, k: int):
+        super().__init__()
+        self.module = copy.deepcopy(module)
+        for param in self.module.parameters():
+            param.data = param.data[k : k + 1].clone()
+
+    def forward(self, x: torch.Tensor, y: torch.Tensor | None = None) -> torch.Tensor:
+        """An actor's observations, or a critic's (joint observations, joint actions), without the seed axis."""
+        inputs = (x,) if y is None else (x, y)
+        return self.module(*(one.unsqueeze(0) for one in inputs)).squeeze(0)
+
+
 class TrainingEnvs(Protocol):
     """What a checkpoint records of the envs it was trained on (a ``VecEnv`` has it)."""
 

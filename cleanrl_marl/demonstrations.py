@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from cleanrl_marl.envs import tank_task
 from tank.recording import RECORD_SUFFIX, Episode, load_episode
 
 FLAG = "--demonstrations"
@@ -62,8 +63,6 @@ def run_scenario(env_id: str, scenario: str | None) -> Path:
 
 def tank_task_of(env_id: str) -> Any:
     """The tank task of ``env_id``; ValueError for an env whose games are not recorded (not tank)."""
-    from cleanrl_marl.play import tank_task  # the one mapping from env ids to tank tasks
-
     task = tank_task(env_id)
     if task is None:
         raise ValueError(f"env {env_id!r} has no recorded games: demonstrations are tank records (the tank ids)")
@@ -136,7 +135,8 @@ def check_room(total: int, capacity: int, num_envs: int) -> None:
 
 
 def add_transitions(rb: Any, transitions: Transitions) -> None:
-    """Add ``transitions`` to the replay buffer ``rb`` through its ``add``, ``rb.num_envs`` rows a step.
+    """Add ``transitions`` to the replay buffer ``rb`` through its ``add``, ``rb.num_envs`` rows a step (a
+    :class:`~cleanrl_marl.buffers.SeedReplayBuffers`: into every seed's buffer alike).
 
     The rows are cut into ``num_envs`` consecutive runs, one per env copy's column of the buffer, so that a row's
     next observation is the next row of its column as in a live run; each run's last row keeps its own next
@@ -149,9 +149,10 @@ def add_transitions(rb: Any, transitions: Transitions) -> None:
     order = (np.arange(columns * length) % total).reshape(columns, length)  # column k: transitions k*length ...
     ended = transitions.episode_ended[order]
     ended[:, -1] = True
+    add = getattr(rb, "add_to_every_seed", rb.add)  # a many-seed run's buffers: every seed's alike
     for step in range(length):
         rows = order[:, step]
-        rb.add(transitions.obs[rows], transitions.next_obs[rows], transitions.actions[rows],
+        add(transitions.obs[rows], transitions.next_obs[rows], transitions.actions[rows],
                transitions.rewards[rows], transitions.terminations[rows], episode_ended=ended[:, step])
 
 

@@ -26,9 +26,12 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from tank.tasks import Task
 
 # How the per-agent rewards of a task become the rewards every agent is trained on.
 #   "sum":        each agent gets the sum of all agents' rewards (openai/maddpg's shared reward)
@@ -110,6 +113,11 @@ REGISTRY: dict[str, EnvSpec] = {
         "tank.battle_v0", {"mirror_blue": True}, action_mask=TANK_ACTION_MASK, scenario_files=True, opponents=True,
         train_defaults=TANK_TRAIN_DEFAULTS,
     ),
+    "tank_people_battle": EnvSpec(
+        # the battle game on the map and rules made for people (pvai's game); the options of tank_battle
+        "tank.people_battle_v0", {"mirror_blue": True}, action_mask=TANK_ACTION_MASK, scenario_files=True,
+        opponents=True, train_defaults=TANK_TRAIN_DEFAULTS,
+    ),
 }
 """The env ids the scripts know by name; any ``package.module`` with a ``parallel_env()`` also works."""
 
@@ -124,6 +132,17 @@ def env_spec(env_id: str) -> EnvSpec:
         f"unknown env id {env_id!r}: use one of {', '.join(REGISTRY)} "
         "or a PettingZoo module path such as 'mpe2.simple_push_v3'"
     )
+
+
+def tank_task(env_id: str) -> Task | None:
+    """The tank task (a ``tank.tasks.Task``) whose module makes ``env_id``'s envs, or None (not a tank env, or the
+    tank package not installed): the one mapping from env ids to tank tasks."""
+    module = REGISTRY[env_id].module if env_id in REGISTRY else env_id
+    try:
+        from tank.tasks import TASKS  # the tank package is installed on its own; the MPE ids do without it
+    except ImportError:
+        return None
+    return next((task for task in TASKS.values() if task.module == module), None)
 
 
 def env_flag(argv: list[str]) -> str | None:
@@ -168,13 +187,23 @@ class EpisodeStats:
     task's own per-agent rewards; for "shared" tasks (every agent gets the same reward) it is the
     sum over steps of that one reward, counted once. ``agent_returns`` are each agent's own task
     rewards summed over the episode, before any team-reward mixing. ``outcomes`` are the
-    episodes' ``infos[agent]["outcome"]`` where the env reports one (tank), else None.
+    episodes' ``infos[agent]["outcome"]`` where the env reports one (tank), else None. ``copies`` are the
+    indices of the env copies whose episodes these were (None where they were not counted).
     """
 
     team_return: np.ndarray
     agent_returns: np.ndarray
     length: np.ndarray
     outcomes: list[Any]
+    copies: np.ndarray | None = None
+
+    def of_copies(self, first: int, stop: int) -> "EpisodeStats | None":
+        """The episodes of copies ``first`` to ``stop - 1`` (one seed's group of a many-seed run); None if none ended."""
+        rows = np.flatnonzero((self.copies >= first) & (self.copies < stop))
+        if not len(rows):
+            return None
+        return EpisodeStats(self.team_return[rows], self.agent_returns[rows], self.length[rows],
+                            [self.outcomes[r] for r in rows], self.copies[rows] - first)
 
 
 class Backend(Protocol):
@@ -186,7 +215,9 @@ class Backend(Protocol):
     action_highs: list[np.ndarray]
     observation_layouts: list[Any]
 
-    def reset(self, seed: int | None) -> list[np.ndarray]: ...
+    def reset(self, seed: int | Sequence[int] | None) -> list[np.ndarray]:
+        """Reset every copy; several seeds: one per group of copies (see :meth:`VecEnv.reset`)."""
+        ...
 
     def step(self, actions: list[np.ndarray]) -> tuple:
         """Step every copy with env-scaled actions; reset the copies that ended.
@@ -231,8 +262,14 @@ class VecEnv:
     def num_agents(self) -> int:
         return len(self.agents)
 
-    def reset(self, seed: int | None = None) -> list[np.ndarray]:
-        """Reset every copy (copy k is seeded with ``seed + k``) and return the first observations."""
+    def reset(self, seed: int | Sequence[int] | None = None) -> list[np.ndarray]:
+        """Reset every copy (copy k is seeded with ``seed + k``) and return the first observations.
+
+        Several seeds split the copies into that many equal groups, in order, each reset as an env of its own
+        with its seed: group g's copy k as copy k of ``make_env(..., num_envs / len(seed))`` reset with
+        ``seed[g]`` (on the batched MPE backend, each group draws from its own generator). A many-seed
+        training run steps its seeds' envs so.
+        """
         self._episode_returns[:] = 0.0
         self._episode_lengths[:] = 0
         return self._backend.reset(seed)
@@ -258,7 +295,7 @@ class VecEnv:
                 team_return=self._team_return(self._episode_returns[done]),
                 agent_returns=self._episode_returns[done].copy(),
                 length=self._episode_lengths[done].copy(),
-                outcomes=[outcomes.get(k) for k in np.flatnonzero(done)],
+                outcomes=[outcomes.get(k) for k in np.flatnonzero(done)], copies=np.flatnonzero(done),
             )
             self._episode_returns[done] = 0.0
             self._episode_lengths[done] = 0
@@ -341,7 +378,7 @@ class BatchedMPEBackend:
         self.action_lows, self.action_highs = self.batch.action_lows, self.batch.action_highs
         self.observation_layouts = [None] * len(self.agents)
 
-    def reset(self, seed: int | None) -> list[np.ndarray]:
+    def reset(self, seed: int | Sequence[int] | None) -> list[np.ndarray]:
         return self.batch.reset(seed=seed)
 
     def step(self, actions: list[np.ndarray]):
@@ -391,9 +428,14 @@ class PettingZooBackend:
         self.action_highs = [space.high for space in spaces]
         self.observation_layouts = [getattr(first, "observation_layout", None)] * len(self.agents)
 
-    def reset(self, seed: int | None) -> list[np.ndarray]:
+    def reset(self, seed: int | Sequence[int] | None) -> list[np.ndarray]:
         self._final_frames.clear()
-        per_env = [self._reset_copy(k, None if seed is None else seed + k) for k in range(len(self._envs))]
+        seeds = [seed] if seed is None or np.isscalar(seed) else list(seed)
+        if not seeds or len(self._envs) % len(seeds):
+            raise ValueError(f"reset: {len(seeds)} seeds do not split {len(self._envs)} copies into equal groups")
+        group_size = len(self._envs) // len(seeds)
+        per_env = [self._reset_copy(k, None if seeds[k // group_size] is None else seeds[k // group_size] + k % group_size)
+                   for k in range(len(self._envs))]
         return self._stack(per_env)
 
     def _reset_copy(self, k: int, seed: int | None) -> dict[str, np.ndarray]:
@@ -483,7 +525,8 @@ def make_env(
     scenario: str | None = None,
     action_mask: bool | None = None,
     opponent: str | None = None,
-    own_checkpoints: str | None = None,
+    own_checkpoints: str | Sequence[str] | None = None,
+    groups: int = 1,
     **env_kwargs: Any,
 ) -> VecEnv:
     """Make ``num_envs`` copies of the task ``env_id`` (not yet reset: call ``reset(seed)``).
@@ -500,16 +543,27 @@ def make_env(
         action_mask: for ids with an action mask (tank), whether to apply it (the paper's mask); None: the
             spec's default (``EnvSpec.action_mask``); ids without one ignore it. Actions the mask changed come
             back in ``infos["executed_actions"]``.
-        opponent: for ids with an opponent team (tank_battle), who drives it: ``bot:easy``, ``bot:hard``,
+        opponent: for ids with an opponent team (the tank battles), who drives it: ``bot:easy``, ``bot:hard``,
             ``pool:DIR`` (frozen checkpoints), or several separated by commas, taken by the copies in
             turn, or a curriculum of such stages (``"bot:easy bot:hard@60000"``,
             :mod:`cleanrl_marl.opponents`); ``None`` keeps the env's own (the task's bot, ``tank.tasks``).
-        own_checkpoints: the folder that ``pool:self`` names (a training run's own checkpoints).
+        own_checkpoints: the folder that ``pool:self`` names (a training run's own checkpoints); with
+            ``groups``, one per group.
+        groups: the copies form this many equal groups, in order, each made as ``make_env`` would make
+            ``num_envs / groups`` copies (which copy plays which opponent, its own ``pool:self``) and reset with
+            a seed of its own (:meth:`VecEnv.reset`): the envs of a run training several seeds at once.
         env_kwargs: passed to the task's ``parallel_env`` (or to the batched task).
     """
     spec = env_spec(env_id)
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    if groups < 1 or num_envs % groups:
+        raise ValueError(f"groups must divide num_envs ({num_envs}) into equal groups, got {groups}")
+    group_size = num_envs // groups
+    own_folders = [own_checkpoints] * groups if own_checkpoints is None or isinstance(own_checkpoints, str) \
+        else list(own_checkpoints)
+    if len(own_folders) != groups:
+        raise ValueError(f"own_checkpoints: one folder per group ({groups}), got {len(own_folders)}")
     if max_cycles is not None and max_cycles < 1:
         raise ValueError(f"max_cycles must be >= 1, got {max_cycles}")
     if mpe_backend not in MPE_BACKENDS:
@@ -529,12 +583,16 @@ def make_env(
             kwargs["max_cycles"] = max_cycles
         if spec.applies_action_mask(action_mask):
             kwargs["apply_action_mask"] = True
-        makers = [lambda: module.parallel_env(**kwargs)]
-        if opponent is not None:
-            if not spec.opponents:
-                raise ValueError(f"env {env_id!r} has no opponent team to choose (--opponent is for tank_battle)")
-            from cleanrl_marl.opponents import opponent_env_makers  # torch: only when asked
+        env_fns = []
+        for own_folder in own_folders:  # each group's copies as make_env makes a run's (its opponents, pool:self)
+            makers = [lambda: module.parallel_env(**kwargs)]
+            if opponent is not None:
+                if not spec.opponents:
+                    takers = ", ".join(name for name, other in REGISTRY.items() if other.opponents)
+                    raise ValueError(f"env {env_id!r} has no opponent team to choose (--opponent is for {takers})")
+                from cleanrl_marl.opponents import opponent_env_makers  # torch: only when asked
 
-            makers = opponent_env_makers(opponent, num_envs, module.parallel_env, env_id, kwargs, own_checkpoints)
-        backend = PettingZooBackend(env_id, [makers[k % len(makers)] for k in range(num_envs)])
+                makers = opponent_env_makers(opponent, group_size, module.parallel_env, env_id, kwargs, own_folder)
+            env_fns += [makers[k % len(makers)] for k in range(group_size)]
+        backend = PettingZooBackend(env_id, env_fns)
     return VecEnv(backend, num_envs, reward_mode or spec.reward_mode)

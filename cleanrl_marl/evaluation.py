@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from cleanrl_marl.checkpoints import Checkpoint, CheckpointError, Policy, load_checkpoint, run_env_options
-from cleanrl_marl.envs import EpisodeStats, VecEnv, env_spec, make_env
+from cleanrl_marl.envs import EpisodeStats, VecEnv, env_spec, make_env, tank_task
 
 
 def with_noise(policy: Policy, std: float, rng: np.random.Generator) -> Policy:
@@ -120,10 +120,10 @@ class Evaluation:
         self.stages: list[tuple[int, str | None]] = [(0, env_options.get("opponent"))]
         self.bots: tuple[str, ...] = ()
         if env_spec(env_id).opponents:
-            from cleanrl_marl.opponents import BOT_OPPONENTS, DEFAULT_OPPONENT, parse_schedule  # tank ids only
+            from cleanrl_marl.opponents import BOT_OPPONENTS, default_opponent, parse_schedule  # tank ids only
 
             opponent = env_options.get("opponent")
-            schedule = parse_schedule(DEFAULT_OPPONENT if opponent is None else opponent)
+            schedule = parse_schedule(default_opponent(tank_task(env_id)) if opponent is None else opponent)
             self.stages, self.bots = [(stage.start, str(stage)) for stage in schedule], BOT_OPPONENTS
         self.envs: dict[str | None, VecEnv] = {}  # by opponent
 
@@ -133,8 +133,9 @@ class Evaluation:
             self.envs[opponent] = make_env(self.env_id, self.episodes, **options)
         return self.envs[opponent]
 
-    def __call__(self, policy: Policy, writer: Any, global_step: int) -> EpisodeStats:
-        """Evaluate ``policy``, log it at ``global_step``, and return the training env's statistics."""
+    def __call__(self, policy: Policy, writer: Any, global_step: int, label: str = "") -> EpisodeStats:
+        """Evaluate ``policy``, log it at ``global_step``, and return the training env's statistics; the terminal
+        line starts with ``label`` (a many-seed run's seed)."""
         opponent = [opponent for start, opponent in self.stages if start <= global_step][-1]
         stats = rollout(policy, self._envs(opponent), seed=self.seed)
         writer.add_scalar("eval/episodic_return", stats.team_return.mean(), global_step)
@@ -144,7 +145,7 @@ class Evaluation:
             bot_stats = stats if bot == opponent else rollout(policy, self._envs(bot), seed=self.seed)
             self._log_outcomes(writer, f"eval/{bot.replace(':', '_')}", bot_stats, global_step)
             played[bot] = bot_stats
-        print(evaluation_line(global_step, stats, played), flush=True)
+        print(label + evaluation_line(global_step, stats, played), flush=True)
         return stats
 
     @staticmethod
@@ -273,9 +274,10 @@ def sides_line(checkpoint_path: str | Path, opponent: str | None, outcomes: Sequ
     text = outcomes_text(outcomes)
     if text is None:
         return None
-    from cleanrl_marl.opponents import CONTROLLED_TEAM, DEFAULT_OPPONENT, OPPONENT_TEAM  # tank battle: tank is there
+    from cleanrl_marl.opponents import CONTROLLED_TEAM, OPPONENT_TEAM, default_opponent  # tank battle: tank is there
 
-    opponent = opponent or training_opponent(load_checkpoint(checkpoint_path)) or DEFAULT_OPPONENT
+    checkpoint = load_checkpoint(checkpoint_path)
+    opponent = opponent or training_opponent(checkpoint) or default_opponent(tank_task(checkpoint.env_id))
     return f"checkpoint ({CONTROLLED_TEAM}) vs {opponent} ({OPPONENT_TEAM}): {text}"
 
 

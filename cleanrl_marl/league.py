@@ -2,17 +2,19 @@
 
     python -m cleanrl_marl.league bot:easy bot:hard bot:rush bot:defend pretrained:battle --games 20
     python -m cleanrl_marl.league runs/a/matd3.cleanrl_model runs/b/matd3.cleanrl_model bot:hard --task people_battle
+    python -m cleanrl_marl.league level:1 level:2 level:3 bot:easy bot:hard bot:rush bot:defend --task people_battle
 
 A player is a checkpoint file of a tank battle team (loaded weights-only,
 :func:`cleanrl_marl.checkpoints.load_checkpoint`), a scripted bot (``bot:easy``, ``bot:hard``, ``bot:rush``,
-``bot:defend``: ``tank.bots.DIFFICULTIES``) or a team that ships with the project (``pretrained:battle``:
-``cleanrl_marl.play.PRETRAINED``). Every pair of players plays ``--games`` games on the task's map, half of them
-each way round: game k of a pair starts from env seed ``--seed`` + k // 2, with the first player red in even k
-and blue in odd k, so both sides of every start state are played. Both teams are the env's agents
-(``controlled_teams=("red", "blue")``) with blue's view mirrored (``mirror_blue``, as on ``tank_battle``): a
-team trained as red plays blue, and one code path (``tank.episode.run_episode`` with a controller per tank)
-plays bots and teams on either side. A checkpoint trained with the paper's action mask gets it on its own
-moves (:class:`MaskedMoves`); the other players' moves are not masked.
+``bot:defend``: ``tank.bots.DIFFICULTIES``), a team that ships with the project (``pretrained:battle``:
+``cleanrl_marl.play.PRETRAINED``) or a difficulty level that ships (``level:1`` the weakest, ...:
+``cleanrl_marl.play.LEVELS``; a league of them re-measures the ladder). Every pair of players plays ``--games``
+games on the task's map, half of them each way round: game k of a pair starts from env seed ``--seed`` + k // 2,
+with the first player red in even k and blue in odd k, so both sides of every start state are played. Both
+teams are the env's agents (``controlled_teams=("red", "blue")``) with blue's view mirrored (``mirror_blue``, as
+on the tank battles): a team trained as red plays blue, and one code path (``tank.episode.run_episode`` with a
+controller per tank) plays bots and teams on either side. A checkpoint trained with the paper's action mask gets
+it on its own moves (:class:`MaskedMoves`); the other players' moves are not masked.
 
 The games are rated with openskill's Plackett-Luce model, one player a team, a draw a tie (:func:`rate`),
 in the order of :func:`schedule` (round k of every pair before round k + 1), so a rerun rates the same
@@ -39,11 +41,13 @@ import torch
 
 from cleanrl_marl.checkpoints import Checkpoint, CheckpointError, load_checkpoint, run_env_options
 from cleanrl_marl.cli import fail, one_line_errors
-from cleanrl_marl.envs import env_spec
+from cleanrl_marl.envs import env_spec, tank_task
 from cleanrl_marl.evaluation import INFERENCE_THREADS
 from cleanrl_marl.flags import close_match
 from cleanrl_marl.opponents import NAMED_BOTS
-from cleanrl_marl.play import PRETRAINED, TEAMS, checkpoint_policy_factory, pretrained_path, tank_task
+from cleanrl_marl.play import (
+    PRETRAINED, TEAMS, LevelError, checkpoint_policy_factory, level_numbers, level_path, pretrained_path,
+)
 from tank.bots import DIFFICULTIES
 from tank.controllers import (
     BotController, Controller, MapFrameController, PolicyController, describe, tank_index,
@@ -54,6 +58,7 @@ from tank.tasks import TASKS
 
 LEAGUE_TASKS = tuple(name for name, task in TASKS.items() if task.default_opponent is not None)  # two teams
 PRETRAINED_PLAYERS = tuple(f"pretrained:{name}" for name in sorted(PRETRAINED))
+LEVEL_KIND = "level"  # level:N, a difficulty level that ships
 # start states that no training, selection or measure here uses (10,000: the GIFs, 20,000: the measures,
 # 30,000: choosing the shipped teams, 40,000 and 50,000: the people's battle, 70,000: the teammates measure)
 FIRST_SEED = 60_000
@@ -121,9 +126,21 @@ class MaskedMoves:
         return action
 
 
+def level_players() -> tuple[str, ...]:
+    """The players of the difficulty levels that ship: ``level:1`` (the weakest) ... (none while none ships)."""
+    return tuple(f"{LEVEL_KIND}:{number}" for number in level_numbers())
+
+
+def shipped_players() -> str:
+    """The names of the teams that ship, for a help text or an error: ``pretrained:...`` and ``level:1`` ..."""
+    levels = level_players()
+    shown = levels if len(levels) <= 2 else (levels[0], "...", levels[-1])
+    return ", ".join([*PRETRAINED_PLAYERS, *shown])
+
+
 def parse_player(name: str) -> Player:
-    """The player ``name`` names: ``bot:KIND``, ``pretrained:NAME`` or a checkpoint file; a name that is none of
-    them raises :class:`PlayerError`, a file that is no checkpoint :class:`CheckpointError`."""
+    """The player ``name`` names: ``bot:KIND``, ``pretrained:NAME``, ``level:N`` or a checkpoint file; a name that
+    is none of them raises :class:`PlayerError`, a file that is no checkpoint :class:`CheckpointError`."""
     kind, colon, value = name.partition(":")
     if colon and kind == "bot":
         if value not in DIFFICULTIES:
@@ -134,16 +151,24 @@ def parse_player(name: str) -> Player:
             raise PlayerError(name, f"unknown shipped team{close_match(name, PRETRAINED_PLAYERS)}; the project "
                                     f"ships {', '.join(PRETRAINED_PLAYERS)}")
         return Player(name, checkpoint=load_checkpoint(pretrained_path(value)))
+    if colon and kind == LEVEL_KIND:
+        if not value.isdigit():
+            raise PlayerError(name, f"a level is a number: {', '.join(level_players()) or 'none ships yet'}")
+        try:
+            return Player(name, checkpoint=load_checkpoint(level_path(int(value))))
+        except LevelError as error:
+            raise PlayerError(name, error.problem) from None
     if not Path(name).exists() and not name.endswith(".cleanrl_model"):  # no file, nor a file's name
         raise PlayerError(name, f"no such file, nor a player's name{_close_player(name)}; a player is a checkpoint "
-                                f"file, {', '.join(NAMED_BOTS)} or {', '.join(PRETRAINED_PLAYERS)}")
+                                f"file, {', '.join(NAMED_BOTS)} or {shipped_players()}")
     return Player(name, checkpoint=load_checkpoint(name))
 
 
 def _close_player(name: str) -> str:
     """`` (did you mean bot:hard?)`` for a name close to a player's, given with or without its ``bot:`` or
     ``pretrained:``."""
-    return (close_match(name, (*NAMED_BOTS, *PRETRAINED_PLAYERS)) or close_match(f"bot:{name}", NAMED_BOTS)
+    named = (*NAMED_BOTS, *PRETRAINED_PLAYERS, *level_players())
+    return (close_match(name, named) or close_match(f"bot:{name}", NAMED_BOTS)
             or close_match(f"pretrained:{name}", PRETRAINED_PLAYERS))
 
 
@@ -341,7 +366,7 @@ def check_extras() -> None:
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m cleanrl_marl.league", description=__doc__.splitlines()[0])
     parser.add_argument("players", nargs="+", metavar="PLAYER",
-                        help=f"a checkpoint file, {', '.join(NAMED_BOTS)} or {', '.join(PRETRAINED_PLAYERS)}")
+                        help=f"a checkpoint file, {', '.join(NAMED_BOTS)} or {shipped_players()}")
     parser.add_argument("--task", choices=LEAGUE_TASKS, default="battle", help="the map (default battle)")
     parser.add_argument("--games", type=int, default=20,
                         help="games per pair, an even number: half each way round (default 20)")

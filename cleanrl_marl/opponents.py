@@ -1,7 +1,7 @@
 """Who drives the other team of tank battle: a scripted bot, or frozen trained teams (self-play).
 
     --opponent bot:easy             the env's scripted bot, easy (without --opponent: the task's
-                                    own bot, DEFAULT_OPPONENT, from tank.tasks)
+                                    own bot, default_opponent(), from tank.tasks)
     --opponent bot:hard             the hard bot
     --opponent bot:rush             the rusher (bot:defend: the defender), bots that play as people do
     --opponent pool:DIR             a team from the checkpoints in DIR, a random one each episode
@@ -36,13 +36,20 @@ import torch
 from cleanrl_marl.flags import close_match
 from cleanrl_marl.checkpoints import Checkpoint, CheckpointError, load_checkpoint
 from tank.bots import DIFFICULTIES, LEVELS
-from tank.tasks import TASKS
+from tank.tasks import Task
 
 BOT_OPPONENTS = tuple(f"bot:{level}" for level in LEVELS)  # the levels: what every evaluation plays
 NAMED_BOTS = tuple(f"bot:{kind}" for kind in DIFFICULTIES)  # every bot --opponent takes (rush, defend too)
-DEFAULT_OPPONENT = f"bot:{TASKS['battle'].default_opponent}"  # who drives blue without --opponent: the task's own bot
 CONTROLLED_TEAM, OPPONENT_TEAM = "red", "blue"
 OWN_CHECKPOINTS = "self"  # pool:self, the training run's own checkpoints folder
+
+
+def default_opponent(task: Task) -> str:
+    """Who drives blue without ``--opponent`` on ``task`` (a ``tank.tasks.Task`` with an opponent team), as an
+    ``--opponent`` value: the task's own bot."""
+    if task.default_opponent is None:
+        raise ValueError(f"task {task.name!r} has no opponent team")
+    return f"bot:{task.default_opponent}"
 
 
 @dataclass(frozen=True)

@@ -5,16 +5,19 @@
     python -m cleanrl_marl.play aivai RED.cleanrl_model --difficulty hard --headless --record vs_bot.npz
     python -m cleanrl_marl.play aivai runs/tank_scoring__matd3__1__1700000000/matd3.cleanrl_model   # watch
     python -m cleanrl_marl.play aivai --pretrained scoring          # watch the team that ships with the project
-    python -m cleanrl_marl.play pvai                                # you against the battle team that ships
+    python -m cleanrl_marl.play pvai                                # you against the strongest level that ships
+    python -m cleanrl_marl.play pvai --level 1                      # ... or the weakest
     python -m cleanrl_marl.play pvai --teammates bot:easy           # your other tanks: the easy bot
 
 ``pvai``: you (WASD + SPACE, ``--human-team``, blue by default) against the checkpoint's team in a
-window; without a checkpoint, against the battle team that ships with the project. Your other tanks
-(``--teammates``) are driven by the same team by default, playing your side (tank k by its actor k; on
-blue through ``mirror_blue``'s view), or by another checkpoint file, or a scripted bot (``bot:easy``, ...). ``aivai``: the first checkpoint drives red, the second (if given) blue, else the scripted
-bot (``--difficulty``) does. Any other option goes to ``python -m tank.play`` (``--seed``,
-``--record``, ``--fps``, ``--rounds``, ``--max-steps``, ...); pvai is a match of rounds that
-starts paused (ENTER). The task and scenario are the checkpoint's, and
+window; without one, against a difficulty level that ships with the project (``--level N``, 1 the
+weakest, :data:`LEVELS`; by default the strongest) on the people's battle, and while no level ships,
+against the battle team. Your other tanks (``--teammates``) are driven by the same team by default,
+playing your side (tank k by its actor k; on blue through ``mirror_blue``'s view), or by another
+checkpoint file, or a scripted bot (``bot:easy``, ...). ``aivai``: the first checkpoint drives red,
+the second (if given) blue, else the scripted bot (``--difficulty``) does. Any other option goes to
+``python -m tank.play`` (``--seed``, ``--record``, ``--fps``, ``--rounds``, ``--max-steps``, ...);
+pvai is a match of rounds that starts paused (ENTER). The task and scenario are the checkpoint's, and
 the paper's action mask is applied when the checkpoint was trained with it.
 
 This is the torch side of the tank play tool: ``tank`` itself never imports torch. A checkpoint's
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -33,11 +37,10 @@ import numpy as np
 import torch
 
 from cleanrl_marl.checkpoints import Checkpoint, CheckpointError, load_checkpoint, run_env_options
-from cleanrl_marl.envs import REGISTRY, env_spec, make_env
+from cleanrl_marl.envs import REGISTRY, env_spec, make_env, tank_task
 from cleanrl_marl.evaluation import INFERENCE_THREADS
 from cleanrl_marl.flags import close_match
 from tank.lineup import TEAMMATE_BOTS
-from tank.tasks import TASKS, Task
 
 TEAMS = ("red", "blue")
 PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
@@ -45,6 +48,65 @@ PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
 PRETRAINED = {"scoring": "tank_scoring_matd3.cleanrl_model", "battle": "tank_battle_matd3.cleanrl_model"}
 # pvai's --teammates: the opponent's checkpoint, a scripted bot, standing still, or a checkpoint file
 TEAMMATE_CHOICES = ("checkpoint", *TEAMMATE_BOTS, "idle")
+
+
+@dataclass(frozen=True)
+class Level:
+    """One difficulty level of ``pvai --level``: a people's-battle team that ships, and its league rating."""
+
+    file: str
+    """the checkpoint's file name in :data:`PRETRAINED_DIR`"""
+    mu: float
+    """its rating in the league that measured it (openskill's mean, ``python -m cleanrl_marl.league``)"""
+    sigma: float
+    """the uncertainty of that rating"""
+    league: str
+    """the league command that measured ``mu`` and ``sigma``"""
+
+
+# The difficulty levels that ship, weakest first: --level 1 is LEVELS[0], the last is pvai's default. A module
+# constant beside PRETRAINED, not a data file: it installs with the code (no package-data rule), a field
+# missing or misspelt fails at import, not in a player's game, and tests swap it (monkeypatch). Empty: no
+# level ships yet, and pvai keeps the battle team.
+LEVELS_LEAGUE = ("python -m cleanrl_marl.league level:1 level:2 level:3 level:4 bot:easy bot:hard bot:rush "
+                 "bot:defend --task people_battle --games 10")
+LEVELS: tuple[Level, ...] = (
+    Level("people_battle_level1.cleanrl_model", 14.65, 3.44, LEVELS_LEAGUE),
+    Level("people_battle_level2.cleanrl_model", 20.19, 3.14, LEVELS_LEAGUE),
+    Level("people_battle_level3.cleanrl_model", 23.47, 3.09, LEVELS_LEAGUE),
+    Level("people_battle_level4.cleanrl_model", 34.40, 3.21, LEVELS_LEAGUE),
+)
+
+
+class LevelError(ValueError):
+    """A ``--level`` that names no level: ``value`` and ``problem``; reads ``--level VALUE: PROBLEM`` (a caller
+    that took the number from elsewhere, the league's ``level:N``, can say so from the same two parts)."""
+
+    def __init__(self, value: int, problem: str):
+        self.value, self.problem = value, problem
+        super().__init__(f"--level {value}: {problem}")
+
+
+def level_numbers() -> range:
+    """The numbers of the levels that ship (:data:`LEVELS`), 1 the weakest; empty while none ships."""
+    return range(1, len(LEVELS) + 1)
+
+
+def level_path(number: int) -> Path:
+    """The checkpoint of difficulty level ``number`` (1 the weakest); :class:`LevelError` for a number that names
+    none, listing the levels."""
+    if not LEVELS:
+        raise LevelError(number, "no difficulty levels ship with the project yet")
+    if number not in level_numbers():
+        listed = ", ".join(f"{n} (mu {level.mu:.2f}, sigma {level.sigma:.2f})"
+                           for n, level in zip(level_numbers(), LEVELS))
+        raise LevelError(number, f"the levels are 1 (the weakest) to {len(LEVELS)} (the strongest): {listed}")
+    return PRETRAINED_DIR / LEVELS[number - 1].file
+
+
+def default_opponent_path() -> Path:
+    """pvai's opponent without a checkpoint: the strongest level, or, while no level ships, the battle team."""
+    return level_path(len(LEVELS)) if LEVELS else pretrained_path("battle")
 
 
 def teammates_checkpoint(value: str, opponent: str) -> str | None:
@@ -70,7 +132,7 @@ def pretrained_path(name: str) -> Path:
 def checkpoint_policy_factory(checkpoint: Checkpoint, name: str = "checkpoint") -> Callable[[str, Any, Any], Any]:
     """A tank.play policy factory: tank k of a team is driven by the checkpoint's actor k.
 
-    Observations are team-relative (friendly units first) and, on tank_battle, blue's are mirrored
+    Observations are team-relative (friendly units first) and, on the tank battles, blue's are mirrored
     (``--mirror-blue``), so a team trained as red drives blue.
     ``name`` is what the window's legend and the records call this driver.
     """
@@ -96,12 +158,6 @@ def checkpoint_policy_factory(checkpoint: Checkpoint, name: str = "checkpoint") 
     # tank.play labels a factory "module:qualname": make that say which checkpoint drives the team
     factory.__module__, factory.__qualname__ = "cleanrl_marl.play", name
     return factory
-
-
-def tank_task(env_id: str) -> Task | None:
-    """The tank task (``tank.tasks.TASKS``) whose module makes ``env_id``'s envs, or None."""
-    module = REGISTRY[env_id].module if env_id in REGISTRY else env_id
-    return next((task for task in TASKS.values() if task.module == module), None)
 
 
 def _tank_argv(checkpoint: Checkpoint) -> list[str]:
@@ -155,6 +211,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("checkpoints", nargs="*", help="pvai: one checkpoint; aivai: red's, and optionally blue's")
     parser.add_argument("--pretrained", metavar="NAME", help=f"a team that ships with the project instead of a "
                         f"checkpoint file, first in the list: {', '.join(sorted(PRETRAINED))}")
+    levels = f"1 (the weakest) to {len(LEVELS)} (the strongest; pvai's default)" if LEVELS else "none ships yet"
+    parser.add_argument("--level", type=int, metavar="N",
+                        help=f"a difficulty level that ships, instead of a checkpoint file: {levels}")
     parser.add_argument("--human-team", choices=TEAMS, default="blue", help="pvai: your team (default blue)")
     parser.add_argument("--teammates", metavar="WHO", help="pvai: who drives your other tanks: checkpoint (the "
                         "opponent's team, playing your side: the default), a checkpoint file, "
@@ -166,15 +225,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--torch-threads must be at least 1, got {args.torch_threads}")
     tank_play.check_record_option(parser, tank_options)  # before the checkpoints load, not after the game
     torch.set_num_threads(args.torch_threads)
+    if args.level is not None:
+        if args.checkpoints or args.pretrained:
+            given = "--pretrained" if args.pretrained else "a checkpoint file"
+            print(f"error: --level {args.level}: the level is the checkpoint; give --level or {given}, not both",
+                  file=sys.stderr)
+            return 2
+        try:
+            args.checkpoints.append(str(level_path(args.level)))
+        except LevelError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
     if args.pretrained:
         try:
             args.checkpoints.insert(0, str(pretrained_path(args.pretrained)))
         except ValueError as error:
             parser.error(str(error))
     if args.mode == "pvai" and not args.checkpoints:
-        args.checkpoints.append(str(pretrained_path("battle")))
+        args.checkpoints.append(str(default_opponent_path()))
     if not args.checkpoints:
-        parser.error(f"{args.mode} needs a checkpoint file or --pretrained NAME ({', '.join(sorted(PRETRAINED))})")
+        parser.error(f"{args.mode} needs a checkpoint file or --pretrained NAME ({', '.join(sorted(PRETRAINED))}), "
+                     "or --level N")
     if len(args.checkpoints) > (1 if args.mode == "pvai" else 2):
         parser.error(f"{args.mode} takes {'one checkpoint' if args.mode == 'pvai' else 'one or two checkpoints'}, "
                      f"got {len(args.checkpoints)}")

@@ -12,6 +12,12 @@ run is finished once its small CSV summary (cleanrl_marl.summaries) exists in
 command, on any machine with the same checkout, skips those runs. A run that fails is reported
 with the tail of its log and does not stop the others. ``--ray-address`` sends the runs to a Ray
 cluster (``pip install -e .[ray]``); without it nothing needs Ray. docs/experiments.md has more.
+
+``--seeds-per-process P`` packs up to P consecutive seeds still to run (of the same algorithm, env
+and grid point) into one process of the script, ``--seed S --num-seeds K``, in the folder
+``<scratch>/<experiment>/<env>__<algorithm>__<S>-<S+K-1>[...]/``; each seed still gets its own
+summary, as a run alone would, so resuming and the figures do not care how the runs were packed.
+The default, 1, is a process per seed.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import shutil
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,12 +60,22 @@ class Run:
     @property
     def name(self) -> str:
         """``<env>__<algorithm>__<seed>[__<name>=<value>...]``: the summary's file name without ``.csv``."""
-        return summaries.run_stem(self.env, self.algorithm, self.seed, [f"{k}={v}" for k, v in self.grid_point])
+        return self.name_with(self.seed)
 
-    def arguments(self) -> list[str]:
-        """The script's command-line arguments (without the interpreter and the script path)."""
+    def name_with(self, seeds: int | str) -> str:
+        """The run's name with ``seeds`` in the seed's place (``1-3``: the folder of a pack of seeds)."""
+        return summaries.run_stem(self.env, self.algorithm, seeds, [f"{k}={v}" for k, v in self.grid_point])
+
+    def arguments(self, num_seeds: int = 1) -> list[str]:
+        """The script's command-line arguments (without the interpreter and the script path); with
+        ``num_seeds`` above 1, those of the process that trains this seed and the next ones."""
+        pack_args = ["--num-seeds", str(num_seeds)] if num_seeds > 1 else []
         grid_args = [arg for name, value in self.grid_point for arg in (f"--{name}", value)]
-        return ["--env", self.env, "--seed", str(self.seed), *grid_args, *self.extra_args]
+        return ["--env", self.env, "--seed", str(self.seed), *pack_args, *grid_args, *self.extra_args]
+
+    def same_but_seed(self) -> tuple:
+        """Everything that names the run except its seed: runs that share it can share a process."""
+        return self.experiment, self.algorithm, self.env, self.grid_point, self.extra_args
 
     def metadata(self) -> dict[str, str]:
         """What the summary's header records about the run (read back by cleanrl_marl.summaries)."""
@@ -73,15 +89,46 @@ class Run:
         }
 
 
+@dataclass(frozen=True)
+class Pack:
+    """The runs of one process: runs that differ only in their seeds, which are consecutive."""
+
+    runs: tuple[Run, ...]
+
+    @property
+    def seeds(self) -> list[int]:
+        """The runs' seeds, in order."""
+        return [run.seed for run in self.runs]
+
+    @property
+    def name(self) -> str:
+        """The process's scratch folder: the run's name for one seed, ``<env>__<algorithm>__<first>-<last>...``
+        for several."""
+        first = self.runs[0]
+        return first.name if len(self.runs) == 1 else first.name_with(f"{first.seed}-{self.runs[-1].seed}")
+
+    def arguments(self) -> list[str]:
+        """The script's command-line arguments: the first run's, with ``--num-seeds`` for several seeds."""
+        return self.runs[0].arguments(num_seeds=len(self.runs))
+
+    def metadata(self) -> dict[str, str]:
+        """What each run's summary records about the process, beside the run's own metadata: for several
+        seeds, which ones shared it (and so its ``wall_seconds``); nothing for one seed, as a run alone."""
+        return {"seeds_in_process": f"{self.seeds[0]}-{self.seeds[-1]}"} if len(self.runs) > 1 else {}
+
+
 @dataclass
 class Outcome:
-    """What came back from one run: its exit code, the end of its log, and its summary when it succeeded."""
+    """What came back for one run: its process's exit code and the end of its log, and its summary when it
+    succeeded (``error``: why not, when the process exited 0)."""
 
     run: Run
+    pack: Pack
     returncode: int
     wall_seconds: float
     log_tail: str
     summary_csv: str | None = None  # text, so that a run on a Ray worker needs no shared disk
+    error: str = ""
 
 
 @dataclass
@@ -139,10 +186,54 @@ def build_runs(
     clashing = [flag for flag in flags if flag[2:].split("=")[0] in grid_names | {"env", "seed"}]
     if clashing:
         raise ValueError(f"extra argument(s) {clashing} clash with the grid, --envs or --seeds; give each once")
+    packing = [name for name in [*grid_names, *(flag[2:].split("=")[0] for flag in flags)]
+               if name.replace("_", "-") == "num-seeds"]
+    if packing:
+        raise ValueError(f"--{packing[0]} is the runner's to set: give the seeds with --seeds and how many "
+                         "share a process with --seeds-per-process")
     return [
         Run(experiment, algorithm, env, seed, point, tuple(extra_args))
         for algorithm, env, seed, point in itertools.product(algorithms, envs, seeds, points)
     ]
+
+
+def pack_seeds(seeds: Sequence[int], per_process: int) -> list[list[int]]:
+    """``seeds`` in order, cut into runs of consecutive seeds (``s, s + 1, ...``) of at most ``per_process``.
+
+    ``[1, 2, 3, 5, 6]`` with 2 per process gives ``[[1, 2], [3], [5, 6]]``."""
+    check_positive("--seeds-per-process", per_process)
+    packs: list[list[int]] = []
+    for seed in sorted(seeds):
+        if packs and seed == packs[-1][-1] + 1 and len(packs[-1]) < per_process:
+            packs[-1].append(seed)
+        else:
+            packs.append([seed])
+    return packs
+
+
+def pack_runs(runs: Sequence[Run], per_process: int) -> list[Pack]:
+    """The processes that run ``runs``: those that differ only in their seeds, packed by :func:`pack_seeds`,
+    in the order of the runs (a pack where its first seed's run is)."""
+    by_rest: dict[tuple, dict[int, Run]] = {}
+    for run in runs:
+        by_rest.setdefault(run.same_but_seed(), {})[run.seed] = run
+    packs = [Pack(tuple(group[seed] for seed in seeds))
+             for group in by_rest.values() for seeds in pack_seeds(list(group), per_process)]
+    position = {run: index for index, run in enumerate(runs)}
+    return sorted(packs, key=lambda pack: position[pack.runs[0]])
+
+
+def check_positive(flag: str, value: int) -> None:
+    """Refuse a count below 1, naming its flag."""
+    if value < 1:
+        raise ValueError(f"{flag} must be at least 1, got {value}")
+
+
+def plan(runs: Sequence[Run], summaries_dir: str | Path, seeds_per_process: int = 1) -> tuple[list[Run], list[Pack]]:
+    """The runs finished before (their summaries exist) and the processes that run the others."""
+    check_positive("--seeds-per-process", seeds_per_process)
+    finished = [run for run in runs if is_finished(run, Path(summaries_dir))]
+    return finished, pack_runs([run for run in runs if run not in finished], seeds_per_process)
 
 
 def summary_path(run: Run, summaries_dir: Path) -> Path:
@@ -164,38 +255,50 @@ def is_finished(run: Run, summaries_dir: Path) -> bool:
     return True
 
 
-def execute(run: Run, scratch_dir: str | Path, bin_steps: int = summaries.DEFAULT_BIN_STEPS) -> Outcome:
-    """Run one script to its end in a fresh scratch folder and summarize its event files.
+def execute(pack: Pack, scratch_dir: str | Path, bin_steps: int = summaries.DEFAULT_BIN_STEPS) -> list[Outcome]:
+    """Run one process of the script to its end in a fresh scratch folder and summarize each seed's event files.
 
     Resolves the script and the interpreter where it runs, so that it works the same on a Ray worker."""
-    workdir = Path(scratch_dir) / run.experiment / run.name
+    first = pack.runs[0]
+    workdir = Path(scratch_dir) / first.experiment / pack.name
     shutil.rmtree(workdir, ignore_errors=True)  # what an interrupted attempt left is not worth resuming
     workdir.mkdir(parents=True)
     log_path = workdir / "log.txt"
-    command = [sys.executable, str(SCRIPTS_DIR / f"{run.algorithm}.py"), *run.arguments()]
+    command = [sys.executable, str(SCRIPTS_DIR / f"{first.algorithm}.py"), *pack.arguments()]
     start = time.perf_counter()
     with open(log_path, "w") as log:
         log.write(shlex.join(command) + "\n")
         log.flush()
         returncode = subprocess.run(command, cwd=workdir, stdout=log, stderr=subprocess.STDOUT).returncode
     wall_seconds = time.perf_counter() - start
-    outcome = Outcome(run, returncode, wall_seconds, tail(log_path))
-    if returncode == 0:
+    outcomes = [Outcome(run, pack, returncode, wall_seconds, tail(log_path)) for run in pack.runs]
+    if returncode != 0:
+        return outcomes
+    process_metadata = {**pack.metadata(), "wall_seconds": f"{wall_seconds:.1f}"}
+    for outcome in outcomes:
         try:
-            outcome.summary_csv = summarize(run, workdir, wall_seconds, bin_steps)
+            outcome.summary_csv = summarize(outcome.run, workdir, process_metadata, bin_steps)
         except Exception as error:  # noqa: BLE001 - a run without usable event files is a failed run
             outcome.returncode = 1
-            outcome.log_tail += f"\n[runner] could not summarize the run: {error!r}"
-    return outcome
+            outcome.error = f"could not summarize the run: {error!r}"
+    return outcomes
 
 
-def summarize(run: Run, workdir: Path, wall_seconds: float, bin_steps: int) -> str:
-    """The CSV summary of the one event folder the script wrote under ``workdir/runs``."""
-    event_dirs = [d for d in (workdir / "runs").iterdir() if d.is_dir()] if (workdir / "runs").is_dir() else []
-    if len(event_dirs) != 1:
-        raise RuntimeError(f"expected one run folder in {workdir / 'runs'}, found {len(event_dirs)}")
-    metadata = {**run.metadata(), "wall_seconds": f"{wall_seconds:.1f}"}
-    return summaries.summarize_events(event_dirs[0], metadata, bin_steps)
+def summarize(run: Run, workdir: Path, process_metadata: Mapping[str, str], bin_steps: int) -> str:
+    """The CSV summary of the run's event folder under ``workdir/runs``: the run's metadata, then its
+    process's (``wall_seconds``, the seeds that shared it)."""
+    return summaries.summarize_events(event_folder(run, workdir), {**run.metadata(), **process_metadata}, bin_steps)
+
+
+def event_folder(run: Run, workdir: Path) -> Path:
+    """The one folder of the run's seed under ``workdir/runs``, which the scripts name
+    ``<env>__<exp_name>__<seed>__<time>``."""
+    runs_dir = workdir / "runs"
+    folders = [d for d in (runs_dir.iterdir() if runs_dir.is_dir() else [])
+               if d.is_dir() and d.name.rsplit("__", 2)[-2:-1] == [str(run.seed)]]
+    if len(folders) != 1:
+        raise RuntimeError(f"expected one run folder of seed {run.seed} in {runs_dir}, found {len(folders)}")
+    return folders[0]
 
 
 def tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
@@ -213,7 +316,7 @@ def write_summary(outcome: Outcome, summaries_dir: Path) -> Path:
     return path
 
 
-Submit = Callable[[Run], concurrent.futures.Future]
+Submit = Callable[[Pack], concurrent.futures.Future]
 
 
 def run_experiment(
@@ -224,68 +327,79 @@ def run_experiment(
     ray_address: str | None = None,
     bin_steps: int = summaries.DEFAULT_BIN_STEPS,
     progress: bool = True,
+    seeds_per_process: int = 1,
 ) -> Report:
-    """Run every run whose summary is missing, ``jobs`` at a time; report the skipped, finished and failed runs.
+    """Run every run whose summary is missing, ``jobs`` processes at a time, each process up to
+    ``seeds_per_process`` consecutive seeds (:func:`pack_runs`); report the skipped, finished and failed runs.
 
-    Locally, each run is a subprocess of a thread of this process. With ``ray_address`` (a cluster's
-    address, ``auto``, or ``local`` for a Ray instance on this machine), each run is a Ray task.
-    A summary is written here as soon as its run succeeds."""
-    if jobs < 1:
-        raise ValueError(f"--jobs must be at least 1, got {jobs}")
+    Locally, each process is a subprocess of a thread of this process. With ``ray_address`` (a cluster's
+    address, ``auto``, or ``local`` for a Ray instance on this machine), each process is a Ray task.
+    The summaries of a process's seeds are written here as soon as it succeeds."""
+    check_positive("--jobs", jobs)
     summaries_dir, scratch_dir = Path(summaries_dir), Path(scratch_dir).resolve()
-    report = Report()
-    pending = []
-    for run in runs:
-        (report.skipped if is_finished(run, summaries_dir) else pending).append(run)
+    finished, packs = plan(runs, summaries_dir, seeds_per_process)
+    report = Report(skipped=finished)
     if ray_address is None:
         with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
             submit = functools.partial(pool.submit, execute, scratch_dir=scratch_dir, bin_steps=bin_steps)
-            _schedule(pending, submit, jobs, summaries_dir, report, progress)
+            _schedule(packs, submit, jobs, summaries_dir, report, progress)
     else:
-        _schedule(pending, ray_submitter(ray_address, scratch_dir, bin_steps), jobs, summaries_dir, report, progress)
+        _schedule(packs, ray_submitter(ray_address, scratch_dir, bin_steps), jobs, summaries_dir, report, progress)
     return report
 
 
-def _schedule(pending: Sequence[Run], submit: Submit, jobs: int, summaries_dir: Path, report: Report,
+def _schedule(packs: Sequence[Pack], submit: Submit, jobs: int, summaries_dir: Path, report: Report,
               progress: bool) -> None:
-    # at most `jobs` runs in flight, so that "running" in the progress bar is what really runs
-    queue = list(pending)
-    in_flight: set[concurrent.futures.Future] = set()
-    with tqdm(total=len(pending), unit="run", disable=not progress, dynamic_ncols=True) as bar:
+    # at most `jobs` processes in flight, so that "running" in the progress bar is what really runs
+    queue = list(packs)
+    in_flight: dict[concurrent.futures.Future, Pack] = {}
+    with tqdm(total=sum(len(pack.runs) for pack in packs), unit="run", disable=not progress,
+              dynamic_ncols=True) as bar:
         bar.set_postfix(running=0, failed=0)
         while queue or in_flight:
             while queue and len(in_flight) < jobs:
-                in_flight.add(submit(queue.pop(0)))
-            bar.set_postfix(running=len(in_flight), failed=len(report.failed))
-            done, in_flight = concurrent.futures.wait(in_flight, return_when=concurrent.futures.FIRST_COMPLETED)
+                pack = queue.pop(0)
+                in_flight[submit(pack)] = pack
+            bar.set_postfix(running=sum(len(pack.runs) for pack in in_flight.values()), failed=len(report.failed))
+            done, _ = concurrent.futures.wait(in_flight, return_when=concurrent.futures.FIRST_COMPLETED)
             for future in done:
-                outcome = future.result()
-                if outcome.returncode == 0:
-                    write_summary(outcome, summaries_dir)
-                    report.finished.append(outcome)
-                else:
-                    report.failed.append(outcome)
-                    bar.write(failure_message(outcome))
-                bar.update(1)
-            bar.set_postfix(running=len(in_flight), failed=len(report.failed))
+                del in_flight[future]
+                outcomes = future.result()
+                for outcome in outcomes:
+                    if outcome.returncode == 0:
+                        write_summary(outcome, summaries_dir)
+                        report.finished.append(outcome)
+                    else:
+                        report.failed.append(outcome)
+                failed = [outcome for outcome in outcomes if outcome.returncode != 0]
+                if failed:
+                    bar.write(failure_message(failed))
+                bar.update(len(outcomes))
+            bar.set_postfix(running=sum(len(pack.runs) for pack in in_flight.values()), failed=len(report.failed))
 
 
 def ray_submitter(address: str, scratch_dir: Path, bin_steps: int) -> Submit:
-    """Connect to Ray (unless this process already is) and return a function that starts one run as a task."""
+    """Connect to Ray (unless this process already is) and return a function that starts one process as a task."""
     try:
         import ray
     except ImportError as error:
         raise RuntimeError("--ray-address needs Ray: pip install -e '.[ray]'") from error
     if not ray.is_initialized():
         ray.init(address=None if address == "local" else address)
-    remote_execute = ray.remote(num_cpus=1)(execute)  # one core per run, like the local path
-    return lambda run: remote_execute.remote(run, str(scratch_dir), bin_steps).future()
+    remote_execute = ray.remote(num_cpus=1)(execute)  # one core per process, like the local path
+    return lambda pack: remote_execute.remote(pack, str(scratch_dir), bin_steps).future()
 
 
-def failure_message(outcome: Outcome) -> str:
-    """A failed run's report: its name, exit code, command line and the tail of its log."""
-    indented = "\n".join("    " + line for line in outcome.log_tail.splitlines())
-    return f"FAILED {outcome.run.name} (exit code {outcome.returncode}, {outcome.wall_seconds:.0f} s):\n{indented}"
+def failure_message(failed: Sequence[Outcome]) -> str:
+    """The report of the failed runs of one process: the runs (the process and its failed seeds, when it
+    had several), its exit code and wall time, the tail of its log, and why a run that exited 0 failed."""
+    pack = failed[0].pack
+    several = len(pack.runs) > 1
+    who = f"{pack.name} seed(s) {' '.join(str(o.run.seed) for o in failed)}" if several else pack.name
+    notes = [f"[runner] seed {o.run.seed}: {o.error}" if several else f"[runner] {o.error}" for o in failed if o.error]
+    lines = failed[0].log_tail.splitlines() + notes
+    indented = "\n".join("    " + line for line in lines)
+    return f"FAILED {who} (exit code {failed[0].returncode}, {failed[0].wall_seconds:.0f} s):\n{indented}"
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -307,7 +421,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--seeds", nargs="+", type=int, required=True)
     parser.add_argument("--grid", nargs="+", default=[], metavar="NAME=V1,V2",
                         help="script arguments to sweep, e.g. alpha=0.2,0.5,0.8 (several: their product)")
-    parser.add_argument("--jobs", type=int, default=2, help="runs at the same time (default 2)")
+    parser.add_argument("--jobs", type=int, default=2, help="processes at the same time (default 2)")
+    parser.add_argument("--seeds-per-process", type=int, default=1, metavar="P",
+                        help="up to P consecutive seeds trained by one process (the script's --num-seeds); "
+                             "default 1: a process per seed")
     parser.add_argument("--ray-address", default=None,
                         help="run on Ray: a cluster's address, 'auto', or 'local' for a new instance here")
     parser.add_argument("--summaries", type=Path, default=DEFAULT_SUMMARIES,
@@ -316,10 +433,20 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help=f"folder of the runs' event files and logs, not committed (default {DEFAULT_SCRATCH})")
     parser.add_argument("--bin-steps", type=int, default=summaries.DEFAULT_BIN_STEPS,
                         help="env steps per point of the summarized curves")
-    parser.add_argument("--dry-run", action="store_true", help="list the runs and whether each is finished")
+    parser.add_argument("--dry-run", action="store_true", help="list the finished runs and the processes still to run")
     args = parser.parse_args(argv)
     args.extra = extra
     return args
+
+
+def print_plan(runs: Sequence[Run], finished: Sequence[Run], packs: Sequence[Pack]) -> None:
+    """``--dry-run``: in the runs' order, each finished run, and each process to run with its arguments."""
+    first_runs = {pack.runs[0]: pack for pack in packs}
+    for run in runs:
+        if run in finished:
+            print(f"{'finished':9s} {run.name}: {shlex.join(run.arguments())}")
+        elif run in first_runs:
+            print(f"{'to run':9s} {first_runs[run].name}: {shlex.join(first_runs[run].arguments())}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -328,17 +455,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         runs = build_runs(args.experiment, args.algorithms, args.envs, args.seeds, args.grid, args.extra)
         if args.dry_run:
-            for run in runs:
-                state = "finished" if is_finished(run, args.summaries) else "to run"
-                print(f"{state:9s} {run.name}: {shlex.join(run.arguments())}")
+            print_plan(runs, *plan(runs, args.summaries, args.seeds_per_process))
             return 0
-        report = run_experiment(runs, args.summaries, args.scratch, args.jobs, args.ray_address, args.bin_steps)
+        report = run_experiment(runs, args.summaries, args.scratch, args.jobs, args.ray_address, args.bin_steps,
+                                seeds_per_process=args.seeds_per_process)
     except ValueError as error:
         sys.exit(f"error: {error}")
     print(f"{len(report.finished)} finished, {len(report.skipped)} skipped (finished before), "
           f"{len(report.failed)} failed; summaries in {args.summaries / args.experiment}")
     for outcome in report.failed:
-        print(f"  failed: {outcome.run.name} (log: {args.scratch / args.experiment / outcome.run.name / 'log.txt'})")
+        print(f"  failed: {outcome.run.name} (log: {args.scratch / args.experiment / outcome.pack.name / 'log.txt'})")
     return 1 if report.failed else 0
 
 

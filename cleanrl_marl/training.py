@@ -26,7 +26,7 @@ from cleanrl_marl.evaluation import Evaluation, rollout, save_video
 
 
 # the ranges of the arguments every script has; a script names its algorithm's own
-POSITIVE = ("total_timesteps", "num_envs", "buffer_size", "batch_size", "hidden_dim", "encoder_width",
+POSITIVE = ("total_timesteps", "num_envs", "num_seeds", "buffer_size", "batch_size", "hidden_dim", "encoder_width",
             "train_frequency", "eval_episodes", "log_interval", "torch_threads", "actor_learning_rate",
             "critic_learning_rate", "max_grad_norm", "max_cycles")
 NON_NEGATIVE = ("learning_starts", "eval_interval", "actor_regularization", "checkpoint_interval", "exploration_noise")
@@ -80,11 +80,13 @@ class RunLog:
     """A training run's TensorBoard events in ``runs/{run_name}`` and its progress lines on the terminal.
 
     Made with the run's ``Args`` (written as the ``hyperparameters`` text) and the env's agent names (the
-    per-agent keys). The clock of ``charts/SPS`` starts when it is made.
+    per-agent keys). The clock of ``charts/SPS`` starts when it is made. In a run of several seeds each seed
+    has its own log, which reads the episodes of its own env ``copies`` (first, stop) and prints its seed.
     """
 
-    def __init__(self, run_name: str, args: Any, agents: Sequence[str]) -> None:
-        self.run_name, self.agents = run_name, list(agents)
+    def __init__(self, run_name: str, args: Any, agents: Sequence[str], copies: tuple[int, int] | None = None) -> None:
+        self.run_name, self.agents, self.copies = run_name, list(agents), copies
+        self.prefix = f"seed {args.seed:>3}  " if copies is not None else ""
         self.total_timesteps, self.log_interval = args.total_timesteps, args.log_interval
         self.next_log_step = args.log_interval
         self.writer = SummaryWriter(f"runs/{run_name}")
@@ -104,7 +106,9 @@ class RunLog:
         copy at most), where any did."""
         if "episodes" not in infos:
             return
-        episodes = infos["episodes"]
+        episodes = infos["episodes"] if self.copies is None else infos["episodes"].of_copies(*self.copies)
+        if episodes is None:
+            return
         self.recent_returns.extend(episodes.team_return)
         self.writer.add_scalar("charts/episodic_return", episodes.team_return.mean(), global_step)
         self.writer.add_scalar("charts/episodic_length", episodes.length.mean(), global_step)
@@ -125,7 +129,7 @@ class RunLog:
         """``evaluation``'s keys (``eval/episodic_return``: the mean team return of one episode of ``policy``
         in each of its env copies; on tank battle the win, draw and loss rates); with a ``video_env``, one
         episode there from the same seed as ``runs/{run_name}/videos/step_{steps_done}.gif`` and ``eval/video``."""
-        evaluation(policy, self.writer, global_step)
+        evaluation(policy, self.writer, global_step, self.prefix)
         if video_env is not None:
             frames = []
             rollout(policy, video_env, seed=evaluation.seed, on_step=lambda env: frames.append(env.render()))
@@ -139,7 +143,7 @@ class RunLog:
             return
         self.next_log_step += self.log_interval
         recent = np.mean(self.recent_returns) if self.recent_returns else float("nan")
-        print(f"step {steps_done:>9,}/{self.total_timesteps:,}  "
+        print(f"{self.prefix}step {steps_done:>9,}/{self.total_timesteps:,}  "
               f"SPS {self.sps(global_step):>6}  return(last 100 ep) {recent:9.2f}", flush=True)
 
     def close(self) -> None:

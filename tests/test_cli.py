@@ -116,7 +116,8 @@ def test_help_says_whose_defaults_it_shows_and_what_the_other_envs_change(capsys
     mpe = help_text("m2atd3", ["--help"], capsys)
     assert "Defaults shown are for --env simple_spread (the default env)" in mpe
     assert "`--env tank_scoring --help`" in mpe
-    changed = re.search(r"Other envs change: (.*?) \(tank_scoring, tank_battle\); --alpha \(tank_scoring\)\.", mpe)
+    changed = re.search(r"Other envs change: (.*?) \(tank_scoring, tank_battle, tank_people_battle\); "
+                        r"--alpha \(tank_scoring\)\.", mpe)
     assert changed, mpe
     assert {"--total-timesteps", "--batch-size", "--hidden-dim"} <= set(changed.group(1).split(", "))
     assert "(default: 1500000)" in mpe and "(default: 0.5)" in mpe  # total steps and alpha of MPE

@@ -80,7 +80,8 @@ def test_smoke_run_logs_expected_keys_and_saves_loadable_checkpoint(script, env,
     assert len(checkpoint.actors) == len(agents)
     episodes = evaluate_checkpoint(checkpoint_path, eval_episodes=3, seed=1)
     assert len(episodes.team_return) == 3 and np.isfinite(episodes.team_return).all()
-    # the loaded actors are the trained ones: they act like the saved state dicts in the script's Actor
+    # the loaded actors are the trained ones: they act like the saved state dicts in the script's Actor (one seed:
+    # a seed axis of 1 on its parameters and inputs)
     module = importlib.import_module(f"cleanrl_marl.{script}")
     envs = make_eval_env(checkpoint, 2)
     obs = envs.reset(seed=0)
@@ -90,7 +91,7 @@ def test_smoke_run_logs_expected_keys_and_saves_loadable_checkpoint(script, env,
         actor.load_state_dict(state)
         with torch.no_grad():
             x = torch.as_tensor(obs[j])
-            torch.testing.assert_close(checkpoint.actors[j](x), actor(x))
+            torch.testing.assert_close(checkpoint.actors[j](x), actor(x[None])[0])
 
 
 # charts/episodic_return of `--seed 7` TINY_RUN runs without evaluation (2 copies), recorded before the

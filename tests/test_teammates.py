@@ -30,8 +30,8 @@ def test_pvai_teammates_default_to_the_opponents_team_playing_the_persons_mirror
 
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # nobody at the keys: the person's tank stands still
     record = tmp_path / "pvai.npz"
-    assert play.main(["pvai", "--max-steps", "8", "--fps", "0", "--rounds", "1", "--seed", "4",
-                      "--record", str(record)]) == 0
+    assert play.main(["pvai", "--pretrained", "battle", "--max-steps", "8", "--fps", "0", "--rounds", "1", "--seed",
+                      "4", "--record", str(record)]) == 0
     capsys.readouterr()
     episode = load_episode(record)
     assert episode.metadata["mirror_blue"] is True
@@ -89,7 +89,8 @@ def test_bad_teammates_are_refused_in_one_line(capsys, tmp_path):
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and error.startswith("error: --teammates: bot:esay: ")
     assert "(did you mean bot:easy?)" in error
-    assert play.main(["pvai", "--teammates", str(play.pretrained_path("scoring"))]) == 2  # another game's team
+    # another game's team
+    assert play.main(["pvai", "--pretrained", "battle", "--teammates", str(play.pretrained_path("scoring"))]) == 2
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and "trained on 'tank_scoring'; the game is 'tank_battle'" in error
     missing = tmp_path / "missing.cleanrl_model"

@@ -62,3 +62,24 @@ def test_run_log_writes_the_cleanrl_keys_and_the_progress_lines(tmp_path, monkey
     assert value("charts/episodic_return/b") == [(8, 2.5)]
     assert value("losses/qf1_loss") == [(16, 2.0)] and value("losses/qf1_loss/a") == [(16, 1.0)]
     assert "charts/SPS" in events.Tags()["scalars"]
+
+
+def test_a_seeds_run_log_reads_its_own_copies_episodes_and_names_its_seed(tmp_path, monkeypatch, capsys):
+    """In a run of several seeds (--num-seeds) the log of the seed of copies 2-3 sees only those copies' episodes."""
+    monkeypatch.chdir(tmp_path)
+    log = RunLog("run", args_of(seed=8), ["a", "b"], copies=(2, 4))
+    episodes = EpisodeStats(np.array([3.0, 5.0, 7.0]), np.array([[1.0, 2.0], [2.0, 3.0], [3.0, 4.0]]),
+                            np.array([25, 24, 23]), [None, "won", "lost"], copies=np.array([0, 2, 3]))
+    log.episodes({"episodes": episodes}, 8)
+    log.episodes({"episodes": EpisodeStats(np.array([9.0]), np.array([[4.0, 5.0]]), np.array([25]), [None],
+                                           copies=np.array([4]))}, 16)  # the next seed's copy: nothing logged
+    for steps in range(8, 48, 8):
+        log.progress(steps, steps - 8)
+    log.close()
+    (line,) = capsys.readouterr().out.splitlines()
+    assert line.startswith("seed   8  step        40/100") and line.endswith("6.00")  # (5 + 7) / 2
+    events = EventAccumulator(str(tmp_path / "runs" / "run"))
+    events.Reload()
+    value = lambda tag: [(e.step, e.value) for e in events.Scalars(tag)]
+    assert value("charts/episodic_return") == [(8, 6.0)] and value("charts/episodic_length") == [(8, 23.5)]
+    assert value("charts/episodic_return/a") == [(8, 2.5)]
