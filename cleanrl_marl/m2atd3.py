@@ -108,7 +108,8 @@ class Args:
 
 # Every network holds one copy per seed of the run (--num-seeds), stacked on a leading seed axis: a layer maps
 # (seeds, B, in) to (seeds, B, out) with seed k's own weights, drawn from seed k's generator in the order its
-# run alone draws them, so seed k's networks are the ones it gets alone. Ignore the seed axis and it is M2ATD3.
+# run alone draws them, so seed k's networks are the ones it gets alone. Read without the seed axis, the code
+# below is the algorithm of one run.
 def seed_generators(seeds):
     """One torch generator per seed: its networks' initial weights and its noise."""
     return [torch.Generator().manual_seed(seed) for seed in seeds]
