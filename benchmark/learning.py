@@ -60,7 +60,7 @@ def table(summaries: list[RunSummary], tasks: list[str], floors: dict[str, float
         task_runs = [s for s in summaries if s.field("env") == task]
         for label, runs in plots.group(task_runs, ["algorithm"]).items():
             mean, half = mean_ci([plots.final_value(r, FIGURE.final_key, FIGURE.episodes) for r in runs])
-            wall = np.mean([float(r.field("wall_seconds")) for r in runs])
+            wall = np.mean([r.wall_seconds_per_run() for r in runs])  # a packed process shared among its seeds
             sps = np.mean([r.curve("charts/SPS").values[-1] for r in runs])
             lines.append(f"| {task} | {label} | {mean:.2f} +- {half:.2f} | {wall:.0f} | {sps:.0f} |")
     return lines

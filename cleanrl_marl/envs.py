@@ -236,18 +236,20 @@ class Backend(Protocol):
 class VecEnv:
     """``num_envs`` copies of a task: one action check, reward modes, episode bookkeeping.
 
-    Built by :func:`make_env`. Attributes: ``agents``, ``num_agents``, ``num_envs``,
+    Built by :func:`make_env`. Attributes: ``agents``, ``num_agents``, ``num_envs``, ``groups`` (of copies,
+    one per seed of a many-seed run),
     ``observation_sizes``, ``action_sizes``, ``action_lows`` / ``action_highs`` (the env's own
     bounds), ``observation_layouts`` (per agent, the env's ``observation_layout`` or None) and
     ``reward_mode``.
     """
 
-    def __init__(self, backend: Backend, num_envs: int, reward_mode: str) -> None:
+    def __init__(self, backend: Backend, num_envs: int, reward_mode: str, groups: int = 1) -> None:
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
         self._backend = backend
         self.agents = list(backend.agents)
         self.num_envs = num_envs
+        self.groups = groups
         self.observation_sizes = [int(size) for size in backend.observation_sizes]
         self.action_lows = [np.asarray(low, dtype=np.float32) for low in backend.action_lows]
         self.action_highs = [np.asarray(high, dtype=np.float32) for high in backend.action_highs]
@@ -268,8 +270,12 @@ class VecEnv:
         Several seeds split the copies into that many equal groups, in order, each reset as an env of its own
         with its seed: group g's copy k as copy k of ``make_env(..., num_envs / len(seed))`` reset with
         ``seed[g]`` (on the batched MPE backend, each group draws from its own generator). A many-seed
-        training run steps its seeds' envs so.
+        training run steps its seeds' envs so. An env made with ``groups=G`` > 1 takes G seeds (or None).
         """
+        seeds = None if seed is None else [seed] if np.isscalar(seed) else list(seed)
+        if self.groups > 1 and seeds is not None and len(seeds) != self.groups:
+            raise ValueError(f"reset: this env has {self.groups} groups of copies (make_env(..., groups={self.groups})); "
+                             f"give one seed per group, got {seed!r}")
         self._episode_returns[:] = 0.0
         self._episode_lengths[:] = 0
         return self._backend.reset(seed)
@@ -595,4 +601,4 @@ def make_env(
                 makers = opponent_env_makers(opponent, group_size, module.parallel_env, env_id, kwargs, own_folder)
             env_fns += [makers[k % len(makers)] for k in range(group_size)]
         backend = PettingZooBackend(env_id, env_fns)
-    return VecEnv(backend, num_envs, reward_mode or spec.reward_mode)
+    return VecEnv(backend, num_envs, reward_mode or spec.reward_mode, groups)

@@ -55,6 +55,12 @@ class RunSummary:
         grid = dict(item.split("=", 1) for item in self.metadata.get("grid", "").split())
         return grid.get(name, "default")
 
+    def wall_seconds_per_run(self) -> float:
+        """The run's process's wall time, shared among the seeds it trained (``seeds_in_process``, "3-7")."""
+        first, _, last = self.field("seeds_in_process").partition("-")
+        seeds = int(last) - int(first) + 1 if last else 1
+        return float(self.field("wall_seconds")) / seeds
+
     def curve(self, key: str) -> Curve:
         """The curve of ``key``; a clear error naming the run if it was not logged."""
         if key not in self.curves:

@@ -215,6 +215,12 @@ def test_groups_seeds_and_own_checkpoints_that_do_not_fit_are_clear_errors(tmp_p
         make_env("tank_battle", 4, opponent="bot:easy", own_checkpoints=["a", "b", "c"], groups=2)
     for env_id in ("simple_spread", "tank_scoring"):  # the batched MPE backend and the PettingZoo one
         envs = make_env(env_id, 4, groups=2)
+        for seeds in ([1, 2, 3], [], 5, [5]):  # one seed per group, or None
+            with pytest.raises(ValueError, match=r"reset: this env has 2 groups of copies .*give one seed per group"):
+                envs.reset(seed=seeds)
+        envs.reset(seed=None)
+        envs.close()
+        envs = make_env(env_id, 4)  # an env of one group: several seeds still split its copies (the backends)
         with pytest.raises(ValueError, match="reset: 3 seeds do not split 4 copies into equal groups"):
             envs.reset(seed=[1, 2, 3])
         with pytest.raises(ValueError, match="reset: 0 seeds do not split 4 copies"):

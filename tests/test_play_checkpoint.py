@@ -68,9 +68,13 @@ def test_the_shipped_scoring_team_plays_in_the_window_and_collects_points(capsys
     assert "--torch-threads must be at least 1, got 0" in capsys.readouterr().err
 
 
-def test_pvai_without_a_checkpoint_plays_against_the_shipped_battle_team_which_beats_the_easy_bot(capsys, monkeypatch):
+def test_pvai_without_a_checkpoint_plays_a_match_against_the_top_level(capsys, monkeypatch):
+    assert play.default_opponent_path() == play.level_path(len(play.LEVELS))
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # the window under SDL's dummy driver: the player stands still
     assert play.main(["pvai", "--max-steps", "5", "--fps", "0"]) == 0
     assert "round 1 of 3, 5 steps" in capsys.readouterr().out  # a match of 3 rounds; nobody to press ENTER
+
+
+def test_the_shipped_battle_team_beats_the_easy_bot():
     episodes = evaluate_checkpoint(play.pretrained_path("battle"), eval_episodes=4, seed=20_000, opponent="bot:easy")
     assert [outcome["winner"] for outcome in episodes.outcomes].count("red") >= 3

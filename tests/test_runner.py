@@ -145,6 +145,7 @@ def test_a_pack_writes_each_seed_the_summary_of_a_run_alone_and_resumes_by_seed(
     packed = {seed: read_summary(summaries / "t" / f"simple_spread__matd3__{seed}.csv") for seed in (1, 2, 3)}
     assert [s.field("seed") for s in packed.values()] == ["1", "2", "3"]
     assert {s.field("seeds_in_process") for s in packed.values()} == {"1-3"}
+    assert packed[1].wall_seconds_per_run() == pytest.approx(float(packed[1].field("wall_seconds")) / 3, abs=0.1)
 
     # seed 2 again, alone: the rerun skips seeds 1 and 3 and runs seed 2 as a process of its own
     (summaries / "t" / "simple_spread__matd3__2.csv").unlink()
@@ -154,6 +155,7 @@ def test_a_pack_writes_each_seed_the_summary_of_a_run_alone_and_resumes_by_seed(
     assert [r.seed for r in again.skipped] == [1, 3] and [o.run.seed for o in again.finished] == [2]
     assert "--num-seeds" not in (scratch / "t" / "simple_spread__matd3__2" / "log.txt").read_text()
     alone = read_summary(summaries / "t" / "simple_spread__matd3__2.csv")
+    assert alone.wall_seconds_per_run() == float(alone.field("wall_seconds"))
 
     # the same header but for the process's own lines, the same curves point for point
     differ = {"wall_seconds", "seeds_in_process"}
