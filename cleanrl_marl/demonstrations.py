@@ -46,6 +46,8 @@ class Transitions(NamedTuple):
 def record_files(folder: str | Path) -> list[Path]:
     """The ``.npz`` records in ``folder``, sorted by name; ValueError unless it is a folder holding at least one."""
     path = Path(folder)
+    if not path.exists():
+        raise ValueError(f"{path}: no such folder (from {Path.cwd()})")
     if not path.is_dir():
         raise ValueError(f"{path}: not a folder of recorded games (.npz files from python -m tank.play --record)")
     files = sorted(file for file in path.iterdir() if file.suffix.lower() == RECORD_SUFFIX and file.is_file())

@@ -18,6 +18,10 @@ and grid point) into one process of the script, ``--seed S --num-seeds K``, in t
 ``<scratch>/<experiment>/<env>__<algorithm>__<S>-<S+K-1>[...]/``; each seed still gets its own
 summary, as a run alone would, so resuming and the figures do not care how the runs were packed.
 The default, 1, is a process per seed.
+
+Since a run starts in its scratch folder, the files that the script's arguments name (``--scenario``,
+``--demonstrations``, the folders of ``--opponent pool:DIR``) are made absolute first: a relative path
+is read from the folder the runner was started in, and the summary records the absolute one.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import argparse
 import concurrent.futures
 import functools
 import itertools
+import re
 import shlex
 import shutil
 import subprocess
@@ -44,6 +49,28 @@ SCRIPTS_DIR = Path(__file__).resolve().parent
 DEFAULT_SUMMARIES = Path("benchmark") / "summaries"
 DEFAULT_SCRATCH = Path("benchmark") / "results" / "scratch"
 LOG_TAIL_LINES = 25
+
+
+PATH_OPTIONS = ("--scenario", "--demonstrations")  # the scripts' options whose value is a file or folder
+POOL_FOLDER = re.compile(r"(?<=pool:)(?!self\b)[^,\s@]+")  # DIR in --opponent's pool:DIR (not pool:self)
+
+
+def paths_from_here(extra_args: Sequence[str]) -> tuple[str, ...]:
+    """``extra_args`` with the files they name made absolute (from the current folder): the scripts run in
+    their scratch folders, where a relative path would name nothing."""
+    absolute = lambda path: str(Path(path).absolute())
+    resolved = list(extra_args)
+    for i, arg in enumerate(resolved):
+        option, equals, value = arg.partition("=")
+        if option == "--opponent" or (i and resolved[i - 1] == "--opponent" and not equals):
+            value = value if equals else arg
+            value = POOL_FOLDER.sub(lambda match: absolute(match.group()), value)
+            resolved[i] = f"{option}={value}" if equals else value
+        elif equals and option in PATH_OPTIONS:
+            resolved[i] = f"{option}={absolute(value)}"
+        elif i and resolved[i - 1] in PATH_OPTIONS and not arg.startswith("-"):
+            resolved[i] = absolute(arg)
+    return tuple(resolved)
 
 
 @dataclass(frozen=True)
@@ -192,7 +219,7 @@ def build_runs(
         raise ValueError(f"--{packing[0]} is the runner's to set: give the seeds with --seeds and how many "
                          "share a process with --seeds-per-process")
     return [
-        Run(experiment, algorithm, env, seed, point, tuple(extra_args))
+        Run(experiment, algorithm, env, seed, point, paths_from_here(extra_args))
         for algorithm, env, seed, point in itertools.product(algorithms, envs, seeds, points)
     ]
 

@@ -156,7 +156,8 @@ def test_records_that_do_not_fit_the_run_are_refused_in_one_line(recordings, tmp
     one_line(refused("matd3", [*base, str(broken)], capsys), "a.npz", "not a readable tank episode record")
     (tmp_path / "empty").mkdir()
     one_line(refused("matd3", [*base, str(tmp_path / "empty")], capsys), "holds no recorded game")
-    one_line(refused("matd3", [*base, str(tmp_path / "missing")], capsys), "not a folder")
+    one_line(refused("matd3", [*base, str(tmp_path / "missing")], capsys), "missing: no such folder")
+    one_line(refused("matd3", [*base, str(broken / "a.npz")], capsys), "a.npz: not a folder of recorded games")
     one_line(refused("matd3", ["--env", "simple_spread", "--demonstrations", str(recordings["battle"])], capsys),
              "tank")
     one_line(refused("matd3", [*base, str(recordings["battle"]), "--buffer-size", "40"], capsys),

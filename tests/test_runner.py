@@ -45,6 +45,20 @@ def test_build_runs_names_and_arguments():
     assert runner.build_runs("x", ["maddpg"], ["simple_spread"], [3])[0].name == "simple_spread__maddpg__3"
 
 
+
+def test_the_files_the_scripts_arguments_name_are_made_absolute_since_a_run_starts_in_its_scratch_folder(
+        tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    extra = ["--scenario", "maps/a.xlsx", "--demonstrations=games", "--opponent", "bot:easy,pool:old@100 pool:self@200",
+             "--total-timesteps", "1000", "--exp-name", "games"]
+    run = runner.build_runs("x", ["matd3"], ["tank_battle"], [1], extra_args=extra)[0]
+    assert run.arguments()[4:] == [
+        "--scenario", str(tmp_path / "maps/a.xlsx"), f"--demonstrations={tmp_path / 'games'}", "--opponent",
+        f"bot:easy,pool:{tmp_path / 'old'}@100 pool:self@200", "--total-timesteps", "1000", "--exp-name", "games"]
+    assert runner.paths_from_here(["--scenario", "/maps/a.xlsx", "--opponent=pool:/p"]) == \
+        ("--scenario", "/maps/a.xlsx", "--opponent=pool:/p")
+
+
 @pytest.mark.parametrize("kwargs, problem", [
     ({"algorithms": ["ddpg"]}, r"unknown algorithm\(s\) \['ddpg'\]"),
     ({"seeds": [1, 1]}, "a seed is repeated"),
