@@ -310,18 +310,10 @@ def _nearest(tank: Tank, tiles: list[tuple[int, int]]) -> tuple[int, int] | None
 
 def _lines(game: Game, tank: Tank, tiles: list[tuple[int, int]]) -> list[int]:
     """The direction of each of ``tiles`` on a :meth:`Game.clear_line` from ``tank``, in ``tiles``' order."""
-    row, col = tank.row, tank.col
-    ways = (game.clear_line(tank, r, c) for r, c in tiles if r == row or c == col)  # clear_line's own first test
-    return [way for way in ways if way is not None]
+    return list(game.lines_to(tank, tiles))
 
 
 def _enemy_in_line(game: Game, tank: Tank, enemies: list[tuple[int, int]]) -> int | None:
     """Direction of the first of ``enemies`` on a :meth:`Game.clear_line` from ``tank``, or None
     (:func:`_lines`' first, without looking further: the hard bot asks every step)."""
-    row, col = tank.row, tank.col
-    for r, c in enemies:
-        if r == row or c == col:  # clear_line's own first test, without the call for the many that fail it
-            direction = game.clear_line(tank, r, c)
-            if direction is not None:
-                return direction
-    return None
+    return next(game.lines_to(tank, enemies), None)

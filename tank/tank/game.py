@@ -25,6 +25,7 @@ two would drift apart.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from operator import itemgetter
 
 import numpy as np
@@ -292,18 +293,17 @@ class Game:
         for base in self.bases:
             if base.alive:
                 targets[1 - base.team].append((base.row, base.col))
-        lines = []
-        for i in indices:
-            tank = self.tanks[i]
-            row, col = tank.row, tank.col
-            ways = []
-            for r, c in targets[tank.team]:
-                if r == row or c == col:  # few are: most targets cost this one test
-                    way = self.clear_line(tank, r, c)
-                    if way is not None:
-                        ways.append(way)
-            lines.append(ways)
-        return lines
+        return [list(self.lines_to(self.tanks[i], targets[self.tanks[i].team])) for i in indices]
+
+    def lines_to(self, tank: Tank, tiles: list[tuple[int, int]]) -> Iterator[int]:
+        """The directions from ``tank`` of those of ``tiles`` on a :meth:`clear_line`, in ``tiles``' order, lazily
+        (``next`` gives the first without looking further)."""
+        row, col = tank.row, tank.col
+        for r, c in tiles:
+            if r == row or c == col:  # clear_line's own first test, without the call for the many that fail it
+                way = self.clear_line(tank, r, c)
+                if way is not None:
+                    yield way
 
     def free_directions(self, tank: Tank) -> tuple[int, int, int, int]:
         """:meth:`move_mask` of ``tank`` as a python tuple (up, right, down, left)."""
