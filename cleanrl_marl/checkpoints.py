@@ -201,6 +201,13 @@ class Checkpoint:
                                              f"action sizes {sizes[1]}; {where} has {list(observation_sizes)} and "
                                              f"{list(action_sizes)}: another scenario or env?")
 
+    def check_fits_team(self, where: str, team: str, agents: Sequence[str], observation_sizes: Sequence[int],
+                        action_sizes: Sequence[int]) -> None:
+        """:meth:`check_fits` for the tanks of ``team`` (the agents named ``{team}_i``) among all of a game's
+        ``agents``, whose sizes are given in the same order: a team checkpoint drives one side of a game."""
+        mine = [j for j, agent in enumerate(agents) if agent.startswith(f"{team}_")]
+        self.check_fits(where, [observation_sizes[j] for j in mine], [action_sizes[j] for j in mine])
+
     def _program(self, data: bytes, what: str) -> Callable:
         try:
             return torch.export.load(io.BytesIO(data)).module()

@@ -189,11 +189,11 @@ def check_fits(player: Player, env: Any, task: str) -> None:
     if trained is None or trained.default_opponent is None:
         raise CheckpointError(checkpoint.path, f"trained on {checkpoint.env_id!r}; a league plays tank battle "
                                                f"teams (a task of two teams: {', '.join(LEAGUE_TASKS)})")
+    agents = env.possible_agents
+    observation_sizes = [env.observation_space(agent).shape[0] for agent in agents]
+    action_sizes = [env.action_space(agent).shape[0] for agent in agents]
     for team in TEAMS:
-        agents = [agent for agent in env.possible_agents if agent.startswith(f"{team}_")]
-        checkpoint.check_fits(f"the {team} team of the {task} map",
-                              [env.observation_space(agent).shape[0] for agent in agents],
-                              [env.action_space(agent).shape[0] for agent in agents])
+        checkpoint.check_fits_team(f"the {team} team of the {task} map", team, agents, observation_sizes, action_sizes)
 
 
 @dataclass(frozen=True)

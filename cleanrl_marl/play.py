@@ -193,9 +193,8 @@ def check_drivers(drivers: dict[str, Checkpoint]) -> None:
         return
     try:
         for team, checkpoint in drivers.items():
-            mine = [j for j, agent in enumerate(envs.agents) if agent.startswith(team + "_")]
-            checkpoint.check_fits(f"the {team} team of {scenario or 'the shipped map'}",
-                                  [envs.observation_sizes[j] for j in mine], [envs.action_sizes[j] for j in mine])
+            checkpoint.check_fits_team(f"the {team} team of {scenario or 'the shipped map'}", team, envs.agents,
+                                       envs.observation_sizes, envs.action_sizes)
     finally:
         envs.close()
 

@@ -119,6 +119,15 @@ def test_a_checkpoint_of_another_env_is_refused_as_a_team_in_play():
     play.check_drivers({"red": load_checkpoint(BATTLE), "blue": load_checkpoint(BATTLE)})
 
 
+def test_a_team_checkpoint_is_checked_against_its_own_side_of_the_game():
+    battle = load_checkpoint(BATTLE)
+    red = list(battle.info["observation_sizes"]), list(battle.info["action_sizes"])
+    agents = ["red_0", "red_1", "red_2", "blue_0", "blue_1", "blue_2"]
+    battle.check_fits_team("a game", "red", agents, red[0] + [7, 7, 7], red[1] + [2, 2, 2])
+    with pytest.raises(CheckpointError, match=r"a game has \[7, 7, 7\] and \[2, 2, 2\]"):
+        battle.check_fits_team("a game", "blue", agents, red[0] + [7, 7, 7], red[1] + [2, 2, 2])
+
+
 def test_an_empty_opponent_is_an_error_not_the_easy_bot():
     with pytest.raises(ValueError, match="--opponent '': empty"):
         evaluate_checkpoint(BATTLE, 1, opponent="")
