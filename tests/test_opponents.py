@@ -181,6 +181,19 @@ def test_a_curriculum_changes_each_copy_s_opponent_at_its_first_episode_start_af
     assert seen[11] == ["easy", "easy"] and seen[12] == ["hard", "easy"] == seen[17]
 
 
+def test_a_curriculum_plays_its_first_stage_as_that_opponent_alone_until_the_next_stage():
+    staged = make_env("tank_battle", 2, opponent="bot:easy,bot:hard bot:hard@1000", max_cycles=6)
+    alone = make_env("tank_battle", 2, opponent="bot:easy,bot:hard", max_cycles=6)
+    rng = np.random.default_rng(0)
+    for a, b in zip(staged.reset(seed=5), alone.reset(seed=5)):
+        np.testing.assert_array_equal(a, b)
+    for _ in range(20):  # three episodes of each copy: the resets too
+        actions = [rng.uniform(-1, 1, (2, 3)).astype(np.float32) for _ in range(3)]
+        for a, b in zip(staged.step(actions)[:4], alone.step(actions)[:4]):
+            for x, y in zip(a, b):
+                np.testing.assert_array_equal(x, y)
+
+
 def test_a_curriculum_repeats_under_a_seed_and_its_pool_self_is_the_run_s_folder(tmp_path):
     def run():
         envs = make_env("tank_battle", 2, opponent="bot:hard pool:self@8", max_cycles=5, own_checkpoints=str(tmp_path))
