@@ -305,6 +305,8 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
     returns = episodes.team_return
     print(f"{len(returns)} episodes: mean team return {np.mean(returns):.2f} +- {np.std(returns):.2f} (std)")
+    print(f"episode length: median {np.median(episodes.length):g} steps (shortest {np.min(episodes.length):g}, "
+          f"longest {np.max(episodes.length):g})")
     sides = sides_line(args.checkpoint, args.opponent, episodes.outcomes)
     if sides is not None:  # tank battle
         print(sides)

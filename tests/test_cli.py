@@ -156,6 +156,8 @@ def test_the_evaluation_command_says_which_side_the_checkpoint_plays(tmp_path, c
     out = capsys.readouterr().out
     match = re.search(rf"^checkpoint \(red\) vs bot:hard \(blue\): {OUTCOMES}$", out, re.MULTILINE)
     assert match and sum(int(n) for n in match.groups()) == 2, out
+    lengths = re.search(r"^episode length: median (\d+\.?\d*) steps \(shortest (\d+), longest (\d+)\)$", out, re.MULTILINE)
+    assert lengths and 1 <= int(lengths.group(2)) <= float(lengths.group(1)) <= int(lengths.group(3)), out
     evaluation.main([str(tmp_path / "red.cleanrl_model"), "--episodes", "2"])  # the checkpoint's own opponent
     assert re.search(rf"^checkpoint \(red\) vs bot:easy \(blue\): {OUTCOMES}$", capsys.readouterr().out, re.MULTILINE)
 
