@@ -11,6 +11,11 @@ save under a new name; the other sheets stay as shipped. The script checks each 
   the top and bottom halves goes through a gap, and the three red spawns moved from the middle
   (row 7) to the bottom left (row 17, columns 4, 6 and 8), below the wall and far from most points.
 
+- ``people_battle_edited.xlsx``: ``people_battle.xlsx`` with the middle stretch (columns 7-13) of
+  the two long brick walls across the map (rows 12 and 18, mirror images of each other) turned to
+  stone, so that no tank shoots its way through the middle and every route between the halves
+  goes round by the walls' gaps (columns 6 and 14) or the sides.
+
 (``battle_lines.xlsx``, ``battle.xlsx`` with ``observe_lines`` 1, was written here for the battle runs
 of 2026-12-22; it is deleted since, as the shipped ``battle.xlsx`` has had that rule since then.)
 """
@@ -46,8 +51,23 @@ def wall_and_moved_spawns(workbook: openpyxl.Workbook) -> None:
         sheet.cell(row + 1, col + 1).value = "R"
 
 
+STONE_ROWS, STONE_COLUMNS = (12, 18), range(7, 14)
+
+
+def stone_middle_walls(workbook: openpyxl.Workbook) -> None:
+    """``people_battle_edited``'s edit of the ``map`` sheet."""
+    sheet = workbook["map"]
+    for row in STONE_ROWS:
+        for col in STONE_COLUMNS:
+            cell = sheet.cell(row + 1, col + 1)
+            if cell.value != "W":
+                raise SystemExit(f"tile {row},{col} of people_battle.xlsx is {cell.value!r}, not a brick")
+            cell.value = "S"
+
+
 EDITS = {
     "scoring_edited.xlsx": ("scoring.xlsx", wall_and_moved_spawns),
+    "people_battle_edited.xlsx": ("people_battle.xlsx", stone_middle_walls),
 }
 
 
