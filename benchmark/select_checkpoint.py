@@ -1,0 +1,71 @@
+"""Pick the checkpoint of a tank battle run that wins most against an opponent, on start states of its own.
+
+    python benchmark/select_checkpoint.py RUN_DIR [--opponent bot:hard] [--episodes 50] [--seed 30000] \
+        [--from-step 60000]
+
+A run made with ``--checkpoint-interval N --save-model`` keeps a checkpoint every N steps in
+``RUN_DIR/checkpoints/step_*.cleanrl_model``. A battle run's win rate swings from one checkpoint
+to the next, so its final team is a draw from that swing; this script plays each checkpoint from
+``--from-step`` on (``--episodes`` games, seeds from ``--seed``, the checkpoint's deterministic team
+as red, on its training map) and prints each one's wins, draws and losses and the pick: the most wins, of equal
+wins the later step. Use seeds that the final measure does not (the docs measure on 80000-80099
+and select on 30000-30049), so that the pick's own measure is not the one it was chosen by.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+from pathlib import Path
+
+import torch
+
+from cleanrl_marl.evaluation import INFERENCE_THREADS, evaluate_checkpoint, outcome_counts
+
+STEP_FILE = re.compile(r"step_(\d+)\.cleanrl_model")
+
+
+def run_checkpoints(run_dir: str | Path, from_step: int = 0) -> list[tuple[int, Path]]:
+    """The checkpoints of a run folder as ``(step, path)``, in step order, from ``from_step`` on."""
+    folder = Path(run_dir) / "checkpoints"
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no checkpoints/ folder (was the run made with --checkpoint-interval?)")
+    found = []
+    for path in folder.iterdir():
+        match = STEP_FILE.fullmatch(path.name)
+        if match and int(match.group(1)) >= from_step:
+            found.append((int(match.group(1)), path))
+    if not found:
+        raise FileNotFoundError(f"{folder}: no step_*.cleanrl_model from step {from_step} on")
+    return sorted(found)
+
+
+def pick(wins_by_step: dict[int, int]) -> int:
+    """The step whose checkpoint won most; of equal wins the later one (the longer trained)."""
+    return max(wins_by_step, key=lambda step: (wins_by_step[step], step))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir", help="a run folder (runs/NAME) with a checkpoints/ folder")
+    parser.add_argument("--opponent", default="bot:hard", help="who drives blue (an evaluation's --opponent)")
+    parser.add_argument("--episodes", type=int, default=50, help="games per checkpoint")
+    parser.add_argument("--seed", type=int, default=30_000, help="seed of the first game (the others follow)")
+    parser.add_argument("--from-step", type=int, default=60_000, help="the earliest checkpoint to consider")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(INFERENCE_THREADS)
+    wins_by_step = {}
+    paths = dict(run_checkpoints(args.run_dir, args.from_step))
+    for step, path in paths.items():
+        counts = outcome_counts(evaluate_checkpoint(path, args.episodes, args.seed, opponent=args.opponent).outcomes)
+        if counts is None:
+            parser.error(f"{path}: not a battle checkpoint (its env reports no winner)")
+        wins_by_step[step] = counts["won"]
+        print(f"step {step}: won {counts['won']} / drawn {counts['drawn']} / lost {counts['lost']}", flush=True)
+    best = pick(wins_by_step)
+    print(f"pick: step {best} ({wins_by_step[best]} of {args.episodes} won against {args.opponent}): "
+          f"{paths[best]}")
+
+
+if __name__ == "__main__":
+    main()
