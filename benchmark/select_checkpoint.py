@@ -7,37 +7,19 @@ A run made with ``--checkpoint-interval N --save-model`` keeps a checkpoint ever
 ``RUN_DIR/checkpoints/step_*.cleanrl_model``. A battle run's win rate swings from one checkpoint
 to the next, so its final team is a draw from that swing; this script plays each checkpoint from
 ``--from-step`` on (``--episodes`` games, seeds from ``--seed``, the checkpoint's deterministic team
-as red, on its training map) and prints each one's wins, draws and losses and the pick: the most wins, of equal
-wins the later step. Use seeds that the final measure does not (the docs measure on 80000-80099
-and select on 30000-30049), so that the pick's own measure is not the one it was chosen by.
+as red, on its training map) and prints each one's wins, draws and losses and the pick: the most
+wins, of equal wins the later step. Select on seeds that the final measure does not use, so that
+the pick is not measured on the games it was chosen by.
 """
 
 from __future__ import annotations
 
 import argparse
-import re
-from pathlib import Path
 
 import torch
 
+from cleanrl_marl.checkpoints import run_checkpoints
 from cleanrl_marl.evaluation import INFERENCE_THREADS, evaluate_checkpoint, outcome_counts
-
-STEP_FILE = re.compile(r"step_(\d+)\.cleanrl_model")
-
-
-def run_checkpoints(run_dir: str | Path, from_step: int = 0) -> list[tuple[int, Path]]:
-    """The checkpoints of a run folder as ``(step, path)``, in step order, from ``from_step`` on."""
-    folder = Path(run_dir) / "checkpoints"
-    if not folder.is_dir():
-        raise FileNotFoundError(f"{run_dir}: no checkpoints/ folder (was the run made with --checkpoint-interval?)")
-    found = []
-    for path in folder.iterdir():
-        match = STEP_FILE.fullmatch(path.name)
-        if match and int(match.group(1)) >= from_step:
-            found.append((int(match.group(1)), path))
-    if not found:
-        raise FileNotFoundError(f"{folder}: no step_*.cleanrl_model from step {from_step} on")
-    return sorted(found)
 
 
 def pick(wins_by_step: dict[int, int]) -> int:

@@ -32,6 +32,7 @@ import functools
 import io
 import os
 import pickle
+import re
 import zipfile
 from pathlib import Path
 from typing import Any, Callable, Mapping, Protocol, Sequence
@@ -213,6 +214,22 @@ class Checkpoint:
             return torch.export.load(io.BytesIO(data)).module()
         except Exception as error:  # torch.export raises many kinds on bytes it cannot read
             raise CheckpointError(self.path, f"its {what}'s program cannot be loaded ({_first_line(error)})") from None
+
+
+RUN_CHECKPOINT = re.compile(r"step_(\d+)\.cleanrl_model")  # a run's --checkpoint-interval files
+
+
+def run_checkpoints(run_dir: str | Path, from_step: int = 0) -> list[tuple[int, Path]]:
+    """``(step, path)`` of the checkpoints a run wrote with ``--checkpoint-interval`` (``RUN/checkpoints/
+    step_N.cleanrl_model``), in step order (numeric, not the names'), from ``from_step`` on."""
+    folder = Path(run_dir) / "checkpoints"
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{run_dir}: no checkpoints/ folder (was the run made with --checkpoint-interval?)")
+    found = [(int(match.group(1)), path) for path in folder.iterdir()
+             if (match := RUN_CHECKPOINT.fullmatch(path.name)) and int(match.group(1)) >= from_step]
+    if not found:
+        raise FileNotFoundError(f"{folder}: no step_<N>.cleanrl_model checkpoints from step {from_step} on")
+    return sorted(found)
 
 
 def load_checkpoint(path: str | Path) -> Checkpoint:

@@ -27,7 +27,6 @@ agents and the states) and per agent ``qbias/estimate/<agent>``, .... docs/qbias
 from __future__ import annotations
 
 import argparse
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, Sequence
@@ -36,10 +35,9 @@ import numpy as np
 import torch
 
 from cleanrl_marl.envs import env_spec
-from cleanrl_marl.checkpoints import Checkpoint, Policy, load_checkpoint, run_env_options
+from cleanrl_marl.checkpoints import Checkpoint, Policy, load_checkpoint, run_checkpoints, run_env_options
 from cleanrl_marl.evaluation import make_eval_env
 
-CHECKPOINT_NAME = re.compile(r"step_(\d+)\.cleanrl_model$")
 EVENT_SUFFIX = ".qbias"
 
 
@@ -178,21 +176,13 @@ def run_folders(path: str | Path) -> list[Path]:
     return found
 
 
-def checkpoints_of(run_dir: Path) -> list[tuple[int, Path]]:
-    """(step, path) of the run's checkpoints, by step."""
-    found = [(int(m.group(1)), p) for p in (run_dir / "checkpoints").iterdir() if (m := CHECKPOINT_NAME.search(p.name))]
-    if not found:
-        raise FileNotFoundError(f"no step_<N>.cleanrl_model checkpoints in {run_dir / 'checkpoints'}")
-    return sorted(found)
-
-
 def measure_run(run_dir: str | Path, num_states: int = 200, horizon: int = 100, seed: int = 0,
                 log: Any = print) -> dict[int, QBias]:
     """Measure every checkpoint of a run and write the scalars into the run folder's own event file."""
     from torch.utils.tensorboard import SummaryWriter
 
     run_dir = Path(run_dir)
-    checkpoints = checkpoints_of(run_dir)
+    checkpoints = run_checkpoints(run_dir)
     results = {}
     for step, path in checkpoints:
         results[step] = result = measure(load_checkpoint(path), num_states, horizon, seed)

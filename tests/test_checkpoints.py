@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from cleanrl_marl import matd3, play
-from cleanrl_marl.checkpoints import ENV_OPTIONS, CheckpointError, load_checkpoint, run_env_options
+from cleanrl_marl.checkpoints import ENV_OPTIONS, CheckpointError, load_checkpoint, run_checkpoints, run_env_options
 from cleanrl_marl.envs import make_env
 from cleanrl_marl.evaluation import evaluate_checkpoint, make_eval_env
 from tank.env import shipped_scenario
@@ -164,3 +164,24 @@ def test_the_env_options_a_checkpoint_records_are_the_scripts_make_env_options()
     assert run_env_options({"env": "simple_spread", "max_cycles": 7}) == {"max_cycles": 7}  # an older checkpoint
     shipped = load_checkpoint(SCORING)
     assert run_env_options(shipped.args)["action_mask"] is False and shipped.env_id == "tank_scoring"
+
+
+def test_a_runs_checkpoints_come_in_step_order_from_the_first_step_asked(tmp_path):
+    folder = tmp_path / "checkpoints"
+    folder.mkdir()
+    for name in ["step_100000.cleanrl_model", "step_20000.cleanrl_model", "step_60000.cleanrl_model",
+                 "step_80000.cleanrl_model", "notes.txt", "step_40000.cleanrl_model.tmp"]:
+        (folder / name).write_bytes(b"")
+    found = run_checkpoints(tmp_path, from_step=60_000)
+    assert [step for step, _ in found] == [60_000, 80_000, 100_000]  # numeric order, not the names'
+    assert [path.name for _, path in found] == ["step_60000.cleanrl_model", "step_80000.cleanrl_model",
+                                                "step_100000.cleanrl_model"]
+
+
+def test_a_run_without_checkpoints_is_named_in_the_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no checkpoints/ folder"):
+        run_checkpoints(tmp_path)
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "step_20000.cleanrl_model").write_bytes(b"")
+    with pytest.raises(FileNotFoundError, match="from step 60000 on"):
+        run_checkpoints(tmp_path, from_step=60_000)
