@@ -19,6 +19,12 @@ and grid point) into one process of the script, ``--seed S --num-seeds K``, in t
 summary, as a run alone would, so resuming and the figures do not care how the runs were packed.
 The default, 1, is a process per seed.
 
+A script's threads are the run's own (``--torch-threads``, given after ``--``, or the env's default) unless
+that default would put more threads in a process than its share of the cores: then the runner gives
+``--torch-threads`` that share (the cores over ``--jobs``, at least 1; on Ray 1, the core a task asks for).
+The tank ids default to 2 threads, and two 2-thread processes on 2 cores wait on each other's threads
+(docs/experiments.md).
+
 Since a run starts in its scratch folder, the files that the script's arguments name (``--scenario``,
 ``--demonstrations``, the folders of ``--opponent pool:DIR``) are made absolute first: a relative path
 is read from the folder the runner was started in, and the summary records the absolute one.
@@ -30,6 +36,7 @@ import argparse
 import concurrent.futures
 import functools
 import itertools
+import os
 import re
 import shlex
 import shutil
@@ -43,6 +50,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from cleanrl_marl import summaries
+from cleanrl_marl.envs import env_defaults
 
 ALGORITHMS = ("maddpg", "matd3", "m2atd3", "mastd3", "mathd3")
 SCRIPTS_DIR = Path(__file__).resolve().parent
@@ -93,12 +101,25 @@ class Run:
         """The run's name with ``seeds`` in the seed's place (``1-3``: the folder of a pack of seeds)."""
         return summaries.run_stem(self.env, self.algorithm, seeds, [f"{k}={v}" for k, v in self.grid_point])
 
-    def arguments(self, num_seeds: int = 1) -> list[str]:
+    def arguments(self, num_seeds: int = 1, threads_per_process: int | None = None) -> list[str]:
         """The script's command-line arguments (without the interpreter and the script path); with
-        ``num_seeds`` above 1, those of the process that trains this seed and the next ones."""
+        ``num_seeds`` above 1, those of the process that trains this seed and the next ones; with
+        ``threads_per_process``, the limit of :meth:`thread_limit`."""
         pack_args = ["--num-seeds", str(num_seeds)] if num_seeds > 1 else []
         grid_args = [arg for name, value in self.grid_point for arg in (f"--{name}", value)]
-        return ["--env", self.env, "--seed", str(self.seed), *pack_args, *grid_args, *self.extra_args]
+        thread_args = self.thread_limit(threads_per_process)
+        return ["--env", self.env, "--seed", str(self.seed), *pack_args, *grid_args, *self.extra_args, *thread_args]
+
+    def thread_limit(self, threads_per_process: int | None) -> list[str]:
+        """``["--torch-threads", N]`` with N = ``threads_per_process`` where the env's default threads are more
+        than that and neither the extra arguments nor the grid set them; else nothing (the run's own threads)."""
+        given = {name for name, _ in self.grid_point} | {arg[2:].split("=")[0] for arg in self.extra_args
+                                                          if arg.startswith("--")}
+        default = env_defaults(self.env).get("torch_threads")
+        if threads_per_process is None or default is None or default <= threads_per_process or \
+                given & {"torch-threads", "torch_threads"}:
+            return []
+        return ["--torch-threads", str(threads_per_process)]
 
     def same_but_seed(self) -> tuple:
         """Everything that names the run except its seed: runs that share it can share a process."""
@@ -134,9 +155,10 @@ class Pack:
         first = self.runs[0]
         return first.name if len(self.runs) == 1 else first.name_with(f"{first.seed}-{self.runs[-1].seed}")
 
-    def arguments(self) -> list[str]:
-        """The script's command-line arguments: the first run's, with ``--num-seeds`` for several seeds."""
-        return self.runs[0].arguments(num_seeds=len(self.runs))
+    def arguments(self, threads_per_process: int | None = None) -> list[str]:
+        """The script's command-line arguments: the first run's, with ``--num-seeds`` for several seeds (and
+        ``threads_per_process``: :meth:`Run.thread_limit`)."""
+        return self.runs[0].arguments(num_seeds=len(self.runs), threads_per_process=threads_per_process)
 
     def metadata(self) -> dict[str, str]:
         """What each run's summary records about the process, beside the run's own metadata: for several
@@ -282,8 +304,20 @@ def is_finished(run: Run, summaries_dir: Path) -> bool:
     return True
 
 
-def execute(pack: Pack, scratch_dir: str | Path, bin_steps: int = summaries.DEFAULT_BIN_STEPS) -> list[Outcome]:
-    """Run one process of the script to its end in a fresh scratch folder and summarize each seed's event files.
+def available_cores() -> int:
+    """The CPU cores this process may run on (its affinity where the OS tells it, else every core)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def threads_per_process(jobs: int, ray_address: str | None = None) -> int:
+    """A process's share of the cores: locally the cores over ``jobs`` (at least 1), on Ray 1 (a task's one CPU)."""
+    return 1 if ray_address is not None else max(1, available_cores() // jobs)
+
+
+def execute(pack: Pack, scratch_dir: str | Path, bin_steps: int = summaries.DEFAULT_BIN_STEPS,
+            threads_per_process: int | None = None) -> list[Outcome]:
+    """Run one process of the script to its end in a fresh scratch folder and summarize each seed's event files;
+    ``threads_per_process``: the process's share of the cores (:meth:`Run.thread_limit`).
 
     Resolves the script and the interpreter where it runs, so that it works the same on a Ray worker."""
     first = pack.runs[0]
@@ -291,7 +325,7 @@ def execute(pack: Pack, scratch_dir: str | Path, bin_steps: int = summaries.DEFA
     shutil.rmtree(workdir, ignore_errors=True)  # what an interrupted attempt left is not worth resuming
     workdir.mkdir(parents=True)
     log_path = workdir / "log.txt"
-    command = [sys.executable, str(SCRIPTS_DIR / f"{first.algorithm}.py"), *pack.arguments()]
+    command = [sys.executable, str(SCRIPTS_DIR / f"{first.algorithm}.py"), *pack.arguments(threads_per_process)]
     start = time.perf_counter()
     with open(log_path, "w") as log:
         log.write(shlex.join(command) + "\n")
@@ -368,7 +402,8 @@ def run_experiment(
     report = Report(skipped=finished)
     if ray_address is None:
         with concurrent.futures.ThreadPoolExecutor(jobs) as pool:
-            submit = functools.partial(pool.submit, execute, scratch_dir=scratch_dir, bin_steps=bin_steps)
+            submit = functools.partial(pool.submit, execute, scratch_dir=scratch_dir, bin_steps=bin_steps,
+                                       threads_per_process=threads_per_process(jobs))
             _schedule(packs, submit, jobs, summaries_dir, report, progress)
     else:
         _schedule(packs, ray_submitter(ray_address, scratch_dir, bin_steps), jobs, summaries_dir, report, progress)
@@ -413,8 +448,9 @@ def ray_submitter(address: str, scratch_dir: Path, bin_steps: int) -> Submit:
         raise RuntimeError("--ray-address needs Ray: pip install -e '.[ray]'") from error
     if not ray.is_initialized():
         ray.init(address=None if address == "local" else address)
-    remote_execute = ray.remote(num_cpus=1)(execute)  # one core per process, like the local path
-    return lambda pack: remote_execute.remote(pack, str(scratch_dir), bin_steps).future()
+    remote_execute = ray.remote(num_cpus=1)(execute)  # one core per process, and one thread for it
+    threads = threads_per_process(1, address)
+    return lambda pack: remote_execute.remote(pack, str(scratch_dir), bin_steps, threads).future()
 
 
 def failure_message(failed: Sequence[Outcome]) -> str:
@@ -466,14 +502,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def print_plan(runs: Sequence[Run], finished: Sequence[Run], packs: Sequence[Pack]) -> None:
-    """``--dry-run``: in the runs' order, each finished run, and each process to run with its arguments."""
+def print_plan(runs: Sequence[Run], finished: Sequence[Run], packs: Sequence[Pack], threads: int | None = None) -> None:
+    """``--dry-run``: in the runs' order, each finished run, and each process to run with its arguments
+    (``threads``: the process's share of the cores, :meth:`Run.thread_limit`)."""
     first_runs = {pack.runs[0]: pack for pack in packs}
     for run in runs:
         if run in finished:
             print(f"{'finished':9s} {run.name}: {shlex.join(run.arguments())}")
         elif run in first_runs:
-            print(f"{'to run':9s} {first_runs[run].name}: {shlex.join(first_runs[run].arguments())}")
+            print(f"{'to run':9s} {first_runs[run].name}: {shlex.join(first_runs[run].arguments(threads))}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -482,7 +519,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         runs = build_runs(args.experiment, args.algorithms, args.envs, args.seeds, args.grid, args.extra)
         if args.dry_run:
-            print_plan(runs, *plan(runs, args.summaries, args.seeds_per_process))
+            print_plan(runs, *plan(runs, args.summaries, args.seeds_per_process),
+                       threads_per_process(args.jobs, args.ray_address))
             return 0
         report = run_experiment(runs, args.summaries, args.scratch, args.jobs, args.ray_address, args.bin_steps,
                                 seeds_per_process=args.seeds_per_process)

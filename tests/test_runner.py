@@ -46,6 +46,25 @@ def test_build_runs_names_and_arguments():
 
 
 
+def test_a_process_gets_no_more_torch_threads_than_its_share_of_the_cores(monkeypatch):
+    """The tank ids default to 2 threads: with 2 jobs on 2 cores the runner gives 1; where the run sets its threads,
+    where its share is 2, and on MPE (the scripts' own 1 thread) it adds nothing."""
+    tank, = runner.build_runs("x", ["matd3"], ["tank_battle"], [1], extra_args=["--total-timesteps", "1000"])
+    assert tank.arguments(threads_per_process=1)[-2:] == ["--torch-threads", "1"]
+    assert runner.Pack((tank,)).arguments(1) == tank.arguments(threads_per_process=1)
+    assert "--torch-threads" not in tank.arguments(threads_per_process=2)
+    assert "--torch-threads" not in tank.arguments()
+    given = runner.build_runs("x", ["matd3"], ["tank_battle"], [1], extra_args=["--torch-threads=2"])[0]
+    assert given.arguments(threads_per_process=1).count("--torch-threads=2") == 1
+    assert "--torch-threads" not in given.arguments(threads_per_process=1)
+    swept = runner.build_runs("x", ["matd3"], ["tank_battle"], [1], grid=["torch-threads=1,2"])[1]
+    assert swept.arguments(threads_per_process=1)[-2:] == ["--torch-threads", "2"]
+    mpe, = runner.build_runs("x", ["matd3"], ["simple_spread"], [1])
+    assert "--torch-threads" not in mpe.arguments(threads_per_process=1)
+    monkeypatch.setattr(runner, "available_cores", lambda: 2)
+    assert [runner.threads_per_process(jobs) for jobs in (1, 2, 3)] == [2, 1, 1]
+    assert runner.threads_per_process(1, ray_address="local") == 1
+
 def test_the_files_the_scripts_arguments_name_are_made_absolute_since_a_run_starts_in_its_scratch_folder(
         tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
