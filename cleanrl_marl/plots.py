@@ -303,6 +303,9 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
     parser.add_argument("--test", choices=list(TESTS), default="welch", help="the test of each claim")
     parser.add_argument("--only", nargs="+", default=[], metavar="FIELD=VALUE",
                         help="keep only these runs (several values of a field: give it several times)")
+    parser.add_argument("--exclude", nargs="+", default=[], metavar="FIELD=VALUE[,FIELD=VALUE...]",
+                        help="leave out the runs that match every pair of one item, e.g. "
+                             "experiment=scoring_stall,algorithm=m2atd3")
     parser.add_argument("--floor", nargs="+", default=[], metavar="PANEL=VALUE",
                         help="a dashed reference line in a panel, e.g. simple_spread=-75.9")
     parser.add_argument("--floor-label", default="random policy", help="the reference line's legend entry")
@@ -319,7 +322,9 @@ def figure_main(figure: str, argv: Sequence[str]) -> None:
                       tuple(preset.claims if args.claims is None else args.claims) if args.final != "none" else (),
                       preset.value_range)
     defaults = dict(parse_pairs(args.defaults, "--defaults"))
-    result = evaluate_figure(load_summaries(args.summaries, only, defaults), spec, args.test, strict_claims=args.claims is not None)
+    exclude = [dict(parse_pairs(item.split(","), "--exclude")) for item in args.exclude]
+    result = evaluate_figure(load_summaries(args.summaries, only, defaults, exclude), spec, args.test,
+                             strict_claims=args.claims is not None)
     paths = draw_figure(result.bands, args.out / args.name, spec.title, spec.ylabel, floors=floors,
                         floor_label=args.floor_label)
     report = markdown_report(result, spec)

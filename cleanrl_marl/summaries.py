@@ -159,9 +159,11 @@ def read_summary(path: str | Path) -> RunSummary:
 
 
 def load_summaries(folders: str | Path | Sequence[str | Path], only: Mapping[str, Sequence[str]] | None = None,
-                   defaults: Mapping[str, str] | None = None) -> list[RunSummary]:
+                   defaults: Mapping[str, str] | None = None,
+                   exclude: Sequence[Mapping[str, str]] = ()) -> list[RunSummary]:
     """Every summary in ``folders`` (one folder or several), keeping those whose fields match ``only``
-    (e.g. ``{"env": ["simple_spread"]}``).
+    (e.g. ``{"env": ["simple_spread"]}``) and dropping those that match every field of one of ``exclude``
+    (e.g. ``[{"experiment": "scoring_stall", "algorithm": "m2atd3"}]``: one experiment's runs of one algorithm).
 
     ``defaults`` gives a grid argument's value for the runs that did not set it, e.g. ``{"alpha": "0.5"}``
     for M2ATD3 runs made with the script's default, so that they join a sweep's ``alpha=0.5`` line."""
@@ -179,8 +181,11 @@ def load_summaries(folders: str | Path | Sequence[str | Path], only: Mapping[str
                 summary.metadata["grid"] = f"{summary.metadata.get('grid', '')} {name}={value}".strip()
     for name, allowed in (only or {}).items():
         summaries = [s for s in summaries if s.field(name) in allowed]
+    for dropped in exclude:
+        summaries = [s for s in summaries if any(s.field(name) != value for name, value in dropped.items())]
     if not summaries:
-        raise ValueError(f"no summary in {', '.join(map(str, folders))} matches {dict(only or {})}")
+        excluded = f" and none of {[dict(d) for d in exclude]}" if exclude else ""
+        raise ValueError(f"no summary in {', '.join(map(str, folders))} matches {dict(only or {})}{excluded}")
     return summaries
 
 

@@ -106,6 +106,34 @@ def test_default_runs_from_another_folder_join_a_sweep_line(tmp_path, capsys):
         plots.main(["fig7", "--summaries", str(sweep), "--defaults", "alpha"])
 
 
+def test_exclude_drops_one_experiments_runs_of_one_algorithm(tmp_path, capsys):
+    # Fig. 12's shape: M2ATD3 in two experiments (an older setting and today's), MATD3 in the first only
+    for experiment, algorithms in (("old", ("matd3", "m2atd3")), ("today", ("m2atd3",))):
+        folder = tmp_path / experiment
+        folder.mkdir()
+        for algorithm in algorithms:
+            for seed in (1, 2, 3):
+                level = {"matd3": -40.0, "m2atd3": -50.0 if experiment == "old" else -30.0}[algorithm]
+                events = tmp_path / "events" / f"{experiment}_{algorithm}_{seed}"
+                write_events(events, "simple_spread", algorithm, seed, np.full(len(STEPS), level + seed))
+                (folder / f"simple_spread__{algorithm}__{seed}.csv").write_text(
+                    summarize_events(events, {"experiment": experiment, "grid": ""}, bin_steps=1000))
+    folders = [tmp_path / "old", tmp_path / "today"]
+    kept = load_summaries(folders, exclude=[{"experiment": "old", "algorithm": "m2atd3"}])
+    assert sorted((s.field("experiment"), s.field("algorithm")) for s in kept) == \
+        [("old", "matd3")] * 3 + [("today", "m2atd3")] * 3
+    assert len(load_summaries(folders, exclude=[{"experiment": "old"}])) == 3  # one field: that experiment
+    plots.main(["fig6", "--summaries", *map(str, folders), "--exclude", "experiment=old,algorithm=m2atd3",
+                "--claims", "m2atd3>matd3", "--out", str(tmp_path / "out")])
+    printed = capsys.readouterr().out
+    assert "| simple_spread | M2ATD3 | 3 | -28.00 +- " in printed  # today's runs alone, not the old -48
+    assert "M2ATD3 > MATD3 on simple_spread: held" in printed
+    with pytest.raises(SystemExit, match="bad --exclude 'algorithm'"):
+        plots.main(["fig6", "--summaries", *map(str, folders), "--exclude", "experiment=old,algorithm"])
+    with pytest.raises(SystemExit, match="matches .* and none of"):
+        plots.main(["fig6", "--summaries", str(tmp_path / "today"), "--exclude", "algorithm=m2atd3"])
+
+
 def test_bad_claims_and_filters_are_named(fig6_summaries, tmp_path):
     summaries = load_summaries(fig6_summaries)
     spec = plots.FigureSpec("t", ("charts/episodic_return",), "y", ("env",), ("algorithm",), claims=("ddpg>matd3",))
