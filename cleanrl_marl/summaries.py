@@ -184,7 +184,7 @@ def load_summaries(folders: str | Path | Sequence[str | Path], only: Mapping[str
     for dropped in exclude:
         summaries = [s for s in summaries if any(s.field(name) != value for name, value in dropped.items())]
     if not summaries:
-        excluded = f" and none of {[dict(d) for d in exclude]}" if exclude else ""
+        excluded = f" and none of {list(exclude)}" if exclude else ""
         raise ValueError(f"no summary in {', '.join(map(str, folders))} matches {dict(only or {})}{excluded}")
     return summaries
 
