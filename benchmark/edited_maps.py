@@ -16,6 +16,10 @@ save under a new name; the other sheets stay as shipped. The script checks each 
   stone, so that no tank shoots its way through the middle and every route between the halves
   goes round by the walls' gaps (columns 6 and 14) or the sides.
 
+- ``people_battle_open.xlsx``: ``people_battle.xlsx`` with the stone tile west of each base's brick
+  ring (row 0 and row 30, column 8) turned to floor, so that each base can be shot at from a second
+  side, through one brick, as well as from the corridor below it.
+
 (``battle_lines.xlsx``, ``battle.xlsx`` with ``observe_lines`` 1, was written here for the battle runs
 of 2026-12-22; it is deleted since, as the shipped ``battle.xlsx`` has had that rule since then.)
 """
@@ -65,9 +69,23 @@ def stone_middle_walls(workbook: openpyxl.Workbook) -> None:
             cell.value = "S"
 
 
+OPENED_TILES = ((0, 8), (30, 8))
+
+
+def open_base_west_sides(workbook: openpyxl.Workbook) -> None:
+    """``people_battle_open``'s edit of the ``map`` sheet."""
+    sheet = workbook["map"]
+    for row, col in OPENED_TILES:
+        cell = sheet.cell(row + 1, col + 1)
+        if cell.value != "S":
+            raise SystemExit(f"tile {row},{col} of people_battle.xlsx is {cell.value!r}, not a stone")
+        cell.value = "."
+
+
 EDITS = {
     "scoring_edited.xlsx": ("scoring.xlsx", wall_and_moved_spawns),
     "people_battle_edited.xlsx": ("people_battle.xlsx", stone_middle_walls),
+    "people_battle_open.xlsx": ("people_battle.xlsx", open_base_west_sides),
 }
 
 
