@@ -20,6 +20,10 @@ save under a new name; the other sheets stay as shipped. The script checks each 
   ring (row 0 and row 30, column 8) turned to floor, so that each base can be shot at from a second
   side, through one brick, as well as from the corridor below it.
 
+- ``people_battle_open_base10.xlsx``: ``people_battle_open.xlsx``'s edit, and on the ``units``
+  sheet the base's ``hp`` raised from 6 to 10, so that a base under fire holds long enough for a
+  tank at home to answer.
+
 (``battle_lines.xlsx``, ``battle.xlsx`` with ``observe_lines`` 1, was written here for the battle runs
 of 2026-12-22; it is deleted since, as the shipped ``battle.xlsx`` has had that rule since then.)
 """
@@ -82,10 +86,26 @@ def open_base_west_sides(workbook: openpyxl.Workbook) -> None:
         cell.value = "."
 
 
+BASE_HP = 10
+
+
+def open_base_west_sides_stronger_base(workbook: openpyxl.Workbook) -> None:
+    """``people_battle_open_base10``'s edit: the open map's, and the base's hp on ``units``."""
+    open_base_west_sides(workbook)
+    sheet = workbook["units"]
+    header = [cell.value for cell in sheet[1]]
+    for row in sheet.iter_rows(min_row=2):
+        if row[0].value == "base":
+            row[header.index("hp")].value = BASE_HP
+            return
+    raise SystemExit("people_battle.xlsx's units sheet has no base row")
+
+
 EDITS = {
     "scoring_edited.xlsx": ("scoring.xlsx", wall_and_moved_spawns),
     "people_battle_edited.xlsx": ("people_battle.xlsx", stone_middle_walls),
     "people_battle_open.xlsx": ("people_battle.xlsx", open_base_west_sides),
+    "people_battle_open_base10.xlsx": ("people_battle.xlsx", open_base_west_sides_stronger_base),
 }
 
 
