@@ -109,10 +109,10 @@ EDITS = {
 }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "scenarios")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     for name, (shipped, edit) in EDITS.items():
         workbook = openpyxl.load_workbook(shipped_scenario(shipped))

@@ -23,11 +23,7 @@ def written(tmp_path_factory) -> Path:
     try:
         import edited_maps
 
-        argv, sys.argv = sys.argv, ["edited_maps.py", "--out", str(out)]
-        try:
-            edited_maps.main()
-        finally:
-            sys.argv = argv
+        edited_maps.main(["--out", str(out)])
         names = sorted(edited_maps.EDITS)
     finally:
         sys.path.remove(str(ROOT / "benchmark"))
