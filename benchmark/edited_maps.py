@@ -24,6 +24,11 @@ save under a new name; the other sheets stay as shipped. The script checks each 
   sheet the base's ``hp`` raised from 6 to 10, so that a base under fire holds long enough for a
   tank at home to answer.
 
+- ``people_battle_respawn.xlsx``: ``people_battle.xlsx`` with the rule ``respawn_delay`` set to 20 on
+  the ``rules`` sheet: a destroyed tank returns to its spawn cell 20 steps (5 s in the play window)
+  later, so a game is no longer ended by shooting the attackers down (a team still loses when all
+  its tanks are down at once) and a tank shot on the way in comes back next to its own base.
+
 (``battle_lines.xlsx``, ``battle.xlsx`` with ``observe_lines`` 1, was written here for the battle runs
 of 2026-12-22; it is deleted since, as the shipped ``battle.xlsx`` has had that rule since then.)
 """
@@ -101,11 +106,26 @@ def open_base_west_sides_stronger_base(workbook: openpyxl.Workbook) -> None:
     raise SystemExit("people_battle.xlsx's units sheet has no base row")
 
 
+RESPAWN_DELAY = 20
+
+
+def respawn_after_a_delay(workbook: openpyxl.Workbook) -> None:
+    """``people_battle_respawn``'s edit of the ``rules`` sheet."""
+    sheet = workbook["rules"]
+    header = [cell.value for cell in sheet[1]]
+    for row in sheet.iter_rows(min_row=2):
+        if row[0].value == "respawn_delay":
+            row[header.index("value")].value = RESPAWN_DELAY
+            return
+    raise SystemExit("people_battle.xlsx's rules sheet has no respawn_delay row")
+
+
 EDITS = {
     "scoring_edited.xlsx": ("scoring.xlsx", wall_and_moved_spawns),
     "people_battle_edited.xlsx": ("people_battle.xlsx", stone_middle_walls),
     "people_battle_open.xlsx": ("people_battle.xlsx", open_base_west_sides),
     "people_battle_open_base10.xlsx": ("people_battle.xlsx", open_base_west_sides_stronger_base),
+    "people_battle_respawn.xlsx": ("people_battle.xlsx", respawn_after_a_delay),
 }
 
 

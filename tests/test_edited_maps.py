@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -59,3 +60,12 @@ def test_the_open_maps_differ_from_the_shipped_map_only_where_edited(written):
         assert stronger.units[f"{side}_base"].hp == 10
         assert stronger.units[f"{side}_tank"] == shipped.units[f"{side}_tank"]
     assert stronger.rules == shipped.rules
+
+
+def test_the_respawn_map_is_the_shipped_map_with_returns(written):
+    shipped = load_scenario(shipped_scenario("people_battle.xlsx"))
+    respawn = load_scenario(written / "people_battle_respawn.xlsx")
+    np.testing.assert_array_equal(respawn.terrain, shipped.terrain)
+    assert (respawn.spawns, respawn.bases, respawn.units) == (shipped.spawns, shipped.bases, shipped.units)
+    assert shipped.rules.respawn_delay == 0
+    assert respawn.rules == dataclasses.replace(shipped.rules, respawn_delay=20)

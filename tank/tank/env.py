@@ -200,11 +200,11 @@ class TankEnv(ParallelEnv):
             rewards = dict(zip(agents, tank_rewards))
         else:
             rewards = {agent: tank_rewards[i] for agent, i in zip(agents, rows)}
-        if game.tank_destroyed:
+        if game.tank_destroyed and not game.rules.respawn_delay:
             tanks = game.tanks
             terminations = {agent: over or not tanks[i].alive for agent, i in zip(agents, rows)}
             truncations = {agent: truncated and not terminations[agent] for agent in agents}
-        else:  # every agent's tank is alive (the dead left env.agents when they died)
+        else:  # every agent's tank is alive or will return (the dead left env.agents when they died)
             terminations = dict.fromkeys(agents, over)
             truncations = dict.fromkeys(agents, truncated and not over)
         infos = {agent: {"action_mask": mask} for agent, mask in zip(agents, self._move_masks(rows))}

@@ -12,7 +12,9 @@ Everything is tile based. One call of :meth:`Game.step` is one environment step:
 4. every bullet flies ``bullet_speed`` tiles, one tile at a time, and stops at the first
    stone, brick (which it destroys), tank or base; opposing bullets that meet destroy
    each other (rule ``bullets_collide``);
-5. the step counter advances and the outcome is checked.
+5. with the rule ``respawn_delay``, a tank destroyed that many steps ago returns to its
+   spawn cell at full HP;
+6. the step counter advances and the outcome is checked.
 
 The game keeps, besides the unit objects, padded binary occupancy layers as each team
 sees them (``views``), which the observations slice; :class:`tank.views.ViewUpkeep`
@@ -58,7 +60,7 @@ class Tank:
 
     __slots__ = (
         "index", "agent", "team", "row", "col", "facing", "hp", "max_hp", "alive",
-        "cooldown", "move_wait", "unit", "moved_at",
+        "cooldown", "move_wait", "unit", "moved_at", "spawn", "respawn_wait",
     )
 
     def __init__(self, index, agent, team, row, col, facing, unit):
@@ -70,6 +72,8 @@ class Tank:
         self.cooldown = 0  # steps until it may fire again (0 = ready)
         self.move_wait = 0  # steps until it may move again (0 = may move)
         self.moved_at = 0  # the game's step count when it last changed tile (its start counts as one; observe_stall)
+        self.spawn = (row, col)  # its spawn cell, where it returns under the rule respawn_delay
+        self.respawn_wait = 0  # steps until a destroyed tank returns (rule respawn_delay; 0 while it is alive)
 
     def __repr__(self):
         return f"Tank({self.agent} at {self.row},{self.col} facing {self.facing} hp {self.hp})"
@@ -189,9 +193,8 @@ class Game:
         self.tanks: list[Tank] = []
         for team in (0, 1):
             for k, (r, c) in enumerate(sc.spawns[team]):
-                facing = UP if r >= self.height / 2 else DOWN  # face the middle of the map
                 agent = f"{TEAM_NAMES[team]}_{k}"
-                self.tanks.append(Tank(len(self.tanks), agent, team, r, c, facing, sc.tank_type(team)))
+                self.tanks.append(Tank(len(self.tanks), agent, team, r, c, self._start_facing(r), sc.tank_type(team)))
         self.bases: list[Base] = [
             Base(team, where[0], where[1], sc.base_type(team))
             for team, where in enumerate(sc.bases)
@@ -204,6 +207,7 @@ class Game:
         self._live_per_team = [sum(t.team == team for t in self.tanks) for team in (0, 1)]
         self._base_lost = [False, False]
         self.tank_destroyed = False  # a tank was destroyed during the last step
+        self._waiting: list[Tank] = []  # destroyed tanks that will return (rule respawn_delay), in tank order
         self.bullets: list[Bullet] = []
         n_active = self.rules.active_points
         chosen = rng.choice(len(sc.point_candidates), size=n_active, replace=False) if n_active else []
@@ -211,6 +215,10 @@ class Game:
         self._measure_point_distances()
         self._point_distance = [self._nearest_point_distance(t) for t in self.tanks]
         self._base_distance = [self.enemy_base_distance(t) for t in self.tanks]
+
+    def _start_facing(self, row: int) -> int:
+        """The facing of a tank that starts (or returns) on ``row``: toward the middle of the map."""
+        return UP if row >= self.height / 2 else DOWN
 
     def _jitter_starts(self, rng: np.random.Generator) -> None:
         """Rule ``spawn_jitter``: each tank, in tank order, moves from its spawn cell to a tile drawn
@@ -403,9 +411,12 @@ class Game:
             self._fly_bullets(fired)
             self._view_upkeep.draw_bullets(self.views, self.bullets)  # they move every step
             base_fell = self._base_fell
-        if self.tank_destroyed:
-            self.live_tanks = [tank for tank in live if tank.alive]
+        returned = self._return_waiting_tanks() if self._waiting else False
+        if self.tank_destroyed or returned:
+            self.live_tanks = [tank for tank in self.tanks if tank.alive]
             self._live_per_team = [sum(t.team == team for t in self.live_tanks) for team in (0, 1)]
+        if self.tank_destroyed and self.rules.respawn_delay:  # they start to wait after this step
+            self._waiting = sorted(self._waiting + [tank for tank in live if not tank.alive], key=lambda t: t.index)
         self.step_count += 1
         self._check_outcome()
         # a base fell: the distances change, unless nothing reads them again (the game is over, and no
@@ -488,6 +499,34 @@ class Game:
                 distance = rows[tank.row][tank.col]
                 rewards[tank.index] += per_tile * (previous[tank.index] - distance)
                 previous[tank.index] = distance
+
+    def _return_waiting_tanks(self) -> bool:
+        """Rule ``respawn_delay``: a destroyed tank's wait counts down by one a step; when it is over the tank
+        returns to its spawn cell, or waits a step more while a tank holds the cell. True if one returned."""
+        waiting = []
+        for tank in self._waiting:
+            if tank.respawn_wait > 1:
+                tank.respawn_wait -= 1
+                waiting.append(tank)
+            elif self.tank_at[tank.spawn[0]][tank.spawn[1]] >= 0:
+                waiting.append(tank)
+            else:
+                self._place_at_spawn(tank)
+        returned = len(waiting) < len(self._waiting)
+        self._waiting = waiting
+        return returned
+
+    def _place_at_spawn(self, tank: Tank) -> None:
+        """Put a destroyed tank back on its spawn cell as it started: full HP, ready to move and fire."""
+        r, c = tank.spawn
+        tank.row, tank.col, tank.facing = r, c, self._start_facing(r)
+        tank.hp, tank.alive, tank.respawn_wait, tank.cooldown, tank.move_wait = tank.max_hp, True, 0, 0, 0
+        tank.moved_at = self.step_count + 1  # like a move: 0 steps stalled once this step is done
+        self.tank_at[r][c] = tank.index
+        self._view_upkeep.place_unit(self.views, tank.team, r, c)
+        # shaping counts a tank's own moves only, not its return: the next step's distances start here
+        self._point_distance[tank.index] = self._nearest_point_distance(tank)
+        self._base_distance[tank.index] = self.enemy_base_distance(tank)
 
     def _respawn_point(self, here: tuple[int, int]) -> None:
         """Move the collected point ``here`` to another candidate: free of points and tanks if possible."""
@@ -595,6 +634,7 @@ class Game:
         if target.hp <= 0:
             target.hp = 0.0
             target.alive = False
+            target.respawn_wait = rules.respawn_delay
             self.tank_destroyed = True
             self._wrecks.append((target.row, target.col))
             rewards[target.index] += rules.reward_death
@@ -639,12 +679,12 @@ class Game:
                 self.winner = -1  # time is up: a draw
             if self.winner is not None:
                 for tank in self.tanks:
-                    if tank.alive:
+                    if tank.alive or tank.respawn_wait:  # a tank still in the game: live, or waiting to return
                         if self.winner == -1:
                             rewards[tank.index] += rules.reward_draw
                         else:
                             rewards[tank.index] += rules.reward_win if tank.team == self.winner else rules.reward_loss
-        if not self.live_tanks and not self.over:
+        if not self.live_tanks and not self._waiting and not self.over:
             self.over = True
             self.end_reason = "tanks_destroyed"
         elif self.step_count >= self.max_steps and not self.over:

@@ -172,12 +172,21 @@ class Rules:
     reward_base_destroyed: float = _rule(2.0, "reward to the shooter for destroying the enemy base", *_R)
     reward_damage_taken: float = _rule(-0.1, "reward to a tank per HP it loses (friendly fire included)", *_R)
     reward_death: float = _rule(-1.0, "reward to a tank when it is destroyed", *_R)
-    reward_win: float = _rule(5.0, "reward to every live tank of the winning team at the end", *_R)
-    reward_loss: float = _rule(-5.0, "reward to every live tank of the losing team at the end", *_R)
-    reward_draw: float = _rule(
-        0.0, "reward to every live tank at a draw (both teams lost at once, or time up with two teams)", *_R
+    reward_win: float = _rule(
+        5.0, "reward at the end to every tank of the winning team still in the game (live, or waiting to return)",
+        *_R,
     )
-    win_destroy_tanks: bool = _rule(True, "1: a team wins when every enemy tank is destroyed")
+    reward_loss: float = _rule(
+        -5.0, "reward at the end to every tank of the losing team still in the game (live, or waiting to return)",
+        *_R,
+    )
+    reward_draw: float = _rule(
+        0.0, "reward to every tank still in the game at a draw (both teams lost at once, or time up with two teams)",
+        *_R,
+    )
+    win_destroy_tanks: bool = _rule(
+        True, "1: a team wins when every enemy tank is destroyed (with respawn_delay: all of them at once)"
+    )
     win_destroy_base: bool = _rule(True, "1: a team wins when the enemy base is destroyed")
     friendly_fire: bool = _rule(False, "1: bullets damage own-team tanks and base (0: they are stopped harmlessly)")
     bullets_collide: bool = _rule(True, "1: bullets of opposing teams that meet destroy each other")
@@ -185,6 +194,11 @@ class Rules:
     spawn_jitter: int = _rule(
         0, "each tank starts on a tile drawn at random among the free tiles at most this many tiles (Manhattan) "
         "from its spawn cell; 0: on the cell", 0, MAX_MAP_SIZE,
+    )
+    respawn_delay: int = _rule(
+        0, "steps after which a destroyed tank returns to its spawn cell at full HP (a step later while a tank "
+        "holds the cell); it stays an agent while it waits, its actions ignored; 0: a destroyed tank is out for "
+        "the rest of the episode", 0, STEP_LIMIT,
     )
     path_distance: bool = _rule(
         False, "1: a tank's distance to a point or the enemy base (shaping, nearest-first slots) is the shortest "

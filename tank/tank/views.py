@@ -72,6 +72,10 @@ class ViewUpkeep:
         flat[red + old] = flat[blue + old] = 0.0
         flat[red + new] = flat[blue + new] = 1.0
 
+    def place_unit(self, views: np.ndarray, team: int, row: int, col: int) -> None:
+        """``team``'s destroyed tank returned on tile (row, col) (rule ``respawn_delay``)."""
+        self._mark_unit(views, team, row, col, 1.0)
+
     def clear_unit(self, views: np.ndarray, team: int, row: int, col: int) -> None:
         """``team``'s tank or base on tile (row, col) was destroyed."""
         self._mark_unit(views, team, row, col, 0.0)

@@ -41,10 +41,14 @@ class InvariantChecker:
         cells = [(t.row, t.col) for t in live]
         assert len(cells) == len(set(cells)), f"two tanks on one tile: {live}"
         for t, (row, col, hp, alive) in zip(g.tanks, self.tanks):
-            assert 0 <= t.hp <= t.max_hp and t.hp <= hp, t
+            assert 0 <= t.hp <= t.max_hp, t
             assert 0 <= t.row < g.height and 0 <= t.col < g.width, t
-            assert t.alive == (t.hp > 0) and (alive or not t.alive), t  # the dead stay dead
-            if t.alive:
+            assert t.alive == (t.hp > 0), t
+            if t.alive and not alive:  # the dead stay dead, or return whole to their spawn (rule respawn_delay)
+                assert g.rules.respawn_delay and (t.row, t.col) == t.spawn and t.hp == t.max_hp, t
+            else:
+                assert t.hp <= hp and (alive or not t.alive), t
+            if t.alive and alive:
                 assert abs(t.row - row) + abs(t.col - col) <= 1, t  # at most one tile per step
                 assert self.terrain[t.row, t.col] == EMPTY and terrain[t.row, t.col] == EMPTY, t
                 assert g.tank_at[t.row][t.col] == t.index
@@ -62,6 +66,14 @@ class InvariantChecker:
         for view in g.views:
             assert np.array_equal(view[0, p:-p, p:-p] == 1, terrain == STONE)
             assert np.array_equal(view[1, p:-p, p:-p] == 1, terrain == BRICK)
+        # and the unit layers follow the live tanks and bases (friendly first in each team's view)
+        for team in (0, 1):
+            units = np.zeros((g.height, g.width), dtype=bool)
+            for unit in live + [base for base in g.bases if base.alive]:
+                if unit.team == team:
+                    units[unit.row, unit.col] = True
+            assert np.array_equal(g.views[0][2 + team, p:-p, p:-p] == 1, units)
+            assert np.array_equal(g.views[1][3 - team, p:-p, p:-p] == 1, units)
         self._snapshot()
 
     def _check_move_masks(self, live):
@@ -272,7 +284,7 @@ def scenarios(draw):
              for team in ("red", "blue") for kind in kinds}
     rules = Rules(
         max_steps=150, friendly_fire=draw(st.booleans()), bullets_collide=draw(st.booleans()),
-        win_destroy_base=draw(st.booleans()),
+        win_destroy_base=draw(st.booleans()), respawn_delay=draw(st.sampled_from([0, 0, 1, 3])),
     )
     return Scenario("random", terrain, (tuple(red), tuple(blue)), (bases[0], bases[1]), (), units, rules)
 
