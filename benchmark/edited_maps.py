@@ -91,19 +91,24 @@ def open_base_west_sides(workbook: openpyxl.Workbook) -> None:
         cell.value = "."
 
 
+def set_cell(workbook: openpyxl.Workbook, sheet_name: str, row_key: str, column: str, value) -> None:
+    """Overwrite the ``column`` cell of the row whose first cell reads ``row_key`` on sheet ``sheet_name``."""
+    sheet = workbook[sheet_name]
+    header = [cell.value for cell in sheet[1]]
+    for row in sheet.iter_rows(min_row=2):
+        if row[0].value == row_key:
+            row[header.index(column)].value = value
+            return
+    raise SystemExit(f"the {sheet_name} sheet has no {row_key} row")
+
+
 BASE_HP = 10
 
 
 def open_base_west_sides_stronger_base(workbook: openpyxl.Workbook) -> None:
     """``people_battle_open_base10``'s edit: the open map's, and the base's hp on ``units``."""
     open_base_west_sides(workbook)
-    sheet = workbook["units"]
-    header = [cell.value for cell in sheet[1]]
-    for row in sheet.iter_rows(min_row=2):
-        if row[0].value == "base":
-            row[header.index("hp")].value = BASE_HP
-            return
-    raise SystemExit("people_battle.xlsx's units sheet has no base row")
+    set_cell(workbook, "units", "base", "hp", BASE_HP)
 
 
 RESPAWN_DELAY = 20
@@ -111,13 +116,7 @@ RESPAWN_DELAY = 20
 
 def respawn_after_a_delay(workbook: openpyxl.Workbook) -> None:
     """``people_battle_respawn``'s edit of the ``rules`` sheet."""
-    sheet = workbook["rules"]
-    header = [cell.value for cell in sheet[1]]
-    for row in sheet.iter_rows(min_row=2):
-        if row[0].value == "respawn_delay":
-            row[header.index("value")].value = RESPAWN_DELAY
-            return
-    raise SystemExit("people_battle.xlsx's rules sheet has no respawn_delay row")
+    set_cell(workbook, "rules", "respawn_delay", "value", RESPAWN_DELAY)
 
 
 EDITS = {
