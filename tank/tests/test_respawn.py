@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
@@ -177,3 +179,19 @@ def test_a_recorded_game_with_returns_is_a_valid_record(make_scenario):
     episode = recorder.episode()
     episode.validate()
     assert returns > 0 and episode.alive[:-1].all()  # tanks fell and came back; every agent stayed to the end
+
+
+def test_a_copy_made_while_a_tank_waits_steps_like_the_original(make_game):
+    game = make_game(DUEL, rules={"respawn_delay": 3}, tank={"hp": 1.0})
+    destroy(game, "red_0", RIGHT, "blue_0")
+    twin = copy.deepcopy(game)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        if game.over or game.truncated:
+            break
+        step = rng.uniform(-1, 1, (game.n_tanks, 3)).astype(np.float32)
+        assert game.step(step) == twin.step(step)
+        assert [(t.row, t.col, t.hp, t.alive, t.respawn_wait) for t in game.tanks] == \
+            [(t.row, t.col, t.hp, t.alive, t.respawn_wait) for t in twin.tanks]
+        np.testing.assert_array_equal(game.views, twin.views)
+    assert game.tanks[1].alive  # it came back in both
