@@ -196,9 +196,9 @@ class Rules:
         "from its spawn cell; 0: on the cell", 0, MAX_MAP_SIZE,
     )
     respawn_delay: int = _rule(
-        0, "steps after which a destroyed tank returns to its spawn cell at full HP (a step later while a tank "
-        "holds the cell); it stays an agent while it waits, its actions ignored; 0: a destroyed tank is out for "
-        "the rest of the episode", 0, STEP_LIMIT,
+        0, "steps after which a destroyed tank returns to its spawn cell at full HP (while a tank holds the cell, "
+        "the first step it is free); it stays an agent while it waits, its actions ignored; 0: a destroyed tank "
+        "is out for the rest of the episode", 0, STEP_LIMIT,
     )
     path_distance: bool = _rule(
         False, "1: a tank's distance to a point or the enemy base (shaping, nearest-first slots) is the shortest "
