@@ -207,7 +207,7 @@ class Game:
         self._live_per_team = [sum(t.team == team for t in self.tanks) for team in (0, 1)]
         self._base_lost = [False, False]
         self.tank_destroyed = False  # a tank was destroyed during the last step
-        self._waiting: list[Tank] = []  # destroyed tanks that will return (rule respawn_delay), in tank order
+        self._waiting: list[Tank] = []  # destroyed tanks that will return (rule respawn_delay); each to its own cell
         self.bullets: list[Bullet] = []
         n_active = self.rules.active_points
         chosen = rng.choice(len(sc.point_candidates), size=n_active, replace=False) if n_active else []
@@ -416,7 +416,7 @@ class Game:
             self.live_tanks = [tank for tank in self.tanks if tank.alive]
             self._live_per_team = [sum(t.team == team for t in self.live_tanks) for team in (0, 1)]
         if self.tank_destroyed and self.rules.respawn_delay:  # they start to wait after this step
-            self._waiting = sorted(self._waiting + [tank for tank in live if not tank.alive], key=lambda t: t.index)
+            self._waiting += [tank for tank in live if not tank.alive]
         self.step_count += 1
         self._check_outcome()
         # a base fell: the distances change, unless nothing reads them again (the game is over, and no

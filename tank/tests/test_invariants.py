@@ -47,7 +47,7 @@ class InvariantChecker:
             if t.alive and not alive:  # the dead stay dead, or return whole to their spawn (rule respawn_delay)
                 assert g.rules.respawn_delay and (t.row, t.col) == t.spawn and t.hp == t.max_hp, t
             else:
-                assert t.hp <= hp and (alive or not t.alive), t
+                assert t.hp <= hp, t
             if t.alive and alive:
                 assert abs(t.row - row) + abs(t.col - col) <= 1, t  # at most one tile per step
                 assert self.terrain[t.row, t.col] == EMPTY and terrain[t.row, t.col] == EMPTY, t
