@@ -29,6 +29,11 @@ save under a new name; the other sheets stay as shipped. The script checks each 
   later, so a game is no longer ended by shooting the attackers down (a team still loses when all
   its tanks are down at once) and a tank shot on the way in comes back next to its own base.
 
+- ``people_battle_respawn_guard.xlsx``: ``people_battle_respawn.xlsx``'s edit, and the rule
+  ``reward_base_damage_taken`` set to -1 on the ``rules`` sheet: every tank of a team loses 1 per HP
+  an enemy shoots off its own base (a base of 6 HP destroyed: 6 a tank, beside the loss's 5), so a
+  team learns of a rush on its base while it happens, not only from the loss at the end.
+
 (``battle_lines.xlsx``, ``battle.xlsx`` with ``observe_lines`` 1, was written here for the battle runs
 of 2026-12-22; it is deleted since, as the shipped ``battle.xlsx`` has had that rule since then.)
 """
@@ -119,12 +124,23 @@ def respawn_after_a_delay(workbook: openpyxl.Workbook) -> None:
     set_cell(workbook, "rules", "respawn_delay", "value", RESPAWN_DELAY)
 
 
+BASE_DAMAGE_TAKEN = -1.0
+
+
+def respawn_and_feel_the_base(workbook: openpyxl.Workbook) -> None:
+    """``people_battle_respawn_guard``'s edit of the ``rules`` sheet: the respawn map's, and a team's
+    reward for damage to its own base."""
+    respawn_after_a_delay(workbook)
+    set_cell(workbook, "rules", "reward_base_damage_taken", "value", BASE_DAMAGE_TAKEN)
+
+
 EDITS = {
     "scoring_edited.xlsx": ("scoring.xlsx", wall_and_moved_spawns),
     "people_battle_edited.xlsx": ("people_battle.xlsx", stone_middle_walls),
     "people_battle_open.xlsx": ("people_battle.xlsx", open_base_west_sides),
     "people_battle_open_base10.xlsx": ("people_battle.xlsx", open_base_west_sides_stronger_base),
     "people_battle_respawn.xlsx": ("people_battle.xlsx", respawn_after_a_delay),
+    "people_battle_respawn_guard.xlsx": ("people_battle.xlsx", respawn_and_feel_the_base),
 }
 
 

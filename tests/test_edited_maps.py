@@ -69,3 +69,12 @@ def test_the_respawn_map_is_the_shipped_map_with_returns(written):
     assert (respawn.spawns, respawn.bases, respawn.units) == (shipped.spawns, shipped.bases, shipped.units)
     assert shipped.rules.respawn_delay == 0
     assert respawn.rules == dataclasses.replace(shipped.rules, respawn_delay=20)
+
+
+def test_the_guard_map_is_the_respawn_map_with_a_reward_for_the_own_base(written):
+    respawn = load_scenario(written / "people_battle_respawn.xlsx")
+    guard = load_scenario(written / "people_battle_respawn_guard.xlsx")
+    np.testing.assert_array_equal(guard.terrain, respawn.terrain)
+    assert (guard.spawns, guard.bases, guard.units) == (respawn.spawns, respawn.bases, respawn.units)
+    assert respawn.rules.reward_base_damage_taken == 0.0
+    assert guard.rules == dataclasses.replace(respawn.rules, reward_base_damage_taken=-1.0)

@@ -649,6 +649,10 @@ class Game:
         base.hp -= damage
         if enemy:
             self._rewards[b.owner] += self.rules.reward_base_damage * damage
+            if self.rules.reward_base_damage_taken:
+                for tank in self.tanks:
+                    if tank.team == base.team and (tank.alive or tank.respawn_wait):
+                        self._rewards[tank.index] += self.rules.reward_base_damage_taken * damage
         if base.hp <= 0:
             base.hp = 0.0
             base.alive = False

@@ -172,6 +172,10 @@ class Rules:
     reward_base_destroyed: float = _rule(2.0, "reward to the shooter for destroying the enemy base", *_R)
     reward_damage_taken: float = _rule(-0.1, "reward to a tank per HP it loses (friendly fire included)", *_R)
     reward_death: float = _rule(-1.0, "reward to a tank when it is destroyed", *_R)
+    reward_base_damage_taken: float = _rule(
+        0.0, "reward to every tank of a team still in the game (live, or waiting to return) per HP of damage an "
+        "enemy does to its own base (negative: a team feels an attack on its base before the loss; 0 = none)", *_R,
+    )
     reward_win: float = _rule(
         5.0, "reward at the end to every tank of the winning team still in the game (live, or waiting to return)",
         *_R,

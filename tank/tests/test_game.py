@@ -191,6 +191,18 @@ def test_base_destruction_wins(make_game):
     assert game.blocked[1][3] == 0  # the ruin is passable
 
 
+def test_every_tank_of_a_team_feels_an_attack_on_its_base(make_game):
+    # blue's base at (0, 2), in line ahead of the red tank; the two blue tanks far away
+    rules = {"reward_base_damage_taken": -0.5, "win_destroy_base": 1, "reward_loss": 0.0, "reward_win": 0.0}
+    game = make_game("R.b..\n.....\n.....\nB....\nB...r", rules=rules, base={"hp": 3.0})
+    rewards = game.step(act(game, red_0=fire(RIGHT)))  # one HP off blue's base
+    assert game.bases[1].hp == 2.0
+    assert rewards == pytest.approx([0.2, -0.5, -0.5])  # red: reward_base_damage; each blue tank: the rule
+    game = make_game("R.b..\n.....\n.....\nB....\nB...r", rules={**rules, "reward_base_damage_taken": 0.0},
+                     base={"hp": 3.0})
+    assert game.step(act(game, red_0=fire(RIGHT))) == pytest.approx([0.2, 0.0, 0.0])
+
+
 def test_draw_at_time_limit(make_game):
     game = make_game("R....\n.....\n.....\n.....\n....B", rules={"max_steps": 3, "reward_draw": -0.5})
     for _ in range(2):

@@ -116,6 +116,8 @@ def expected_duel_rewards(rules: Rules, game: Game, before) -> list[float]:
                 reward += rules.reward_base_damage * (base_hp[base.team] - base.hp)
                 if base_hp[base.team] > 0 and not base.alive:
                     reward += rules.reward_base_destroyed
+            elif my_hp > 0:  # in the game this step (no returns in the duel)
+                reward += rules.reward_base_damage_taken * (base_hp[base.team] - base.hp)
         if me.alive and game.winner is not None:
             reward += {-1: rules.reward_draw, me.team: rules.reward_win}.get(game.winner, rules.reward_loss)
         rewards.append(reward)
@@ -151,8 +153,10 @@ def test_battle_invariants_with_friendly_fire_and_fast_bullets():
     random_play(TankEnv(scenario, controlled_teams=("red", "blue")), steps=4000, seed=2)
 
 
-def test_duel_rewards_match_the_rules_sheet():
-    env = battle_v0.parallel_env(scenario=shipped_scenario("duel.xlsx"), controlled_teams=("red", "blue"))
+@pytest.mark.parametrize("base_damage_taken", [0.0, -0.7])
+def test_duel_rewards_match_the_rules_sheet(base_damage_taken):
+    scenario = load_scenario(shipped_scenario("duel.xlsx")).replace_rules(reward_base_damage_taken=base_damage_taken)
+    env = battle_v0.parallel_env(scenario=scenario, controlled_teams=("red", "blue"))
     rules = env.scenario.rules
     checked = {"steps": 0, "nonzero": 0}
 
