@@ -75,6 +75,11 @@ class Tank:
         self.spawn = (row, col)  # its spawn cell, where it returns under the rule respawn_delay
         self.respawn_wait = 0  # steps until a destroyed tank returns (rule respawn_delay; 0 while it is alive)
 
+    @property
+    def in_game(self) -> bool:
+        """Live, or destroyed and waiting to return (rule respawn_delay): end and base rewards reach it."""
+        return self.alive or self.respawn_wait > 0
+
     def __repr__(self):
         return f"Tank({self.agent} at {self.row},{self.col} facing {self.facing} hp {self.hp})"
 
@@ -651,7 +656,7 @@ class Game:
             self._rewards[b.owner] += self.rules.reward_base_damage * damage
             if self.rules.reward_base_damage_taken:
                 for tank in self.tanks:
-                    if tank.team == base.team and (tank.alive or tank.respawn_wait):
+                    if tank.team == base.team and tank.in_game:
                         self._rewards[tank.index] += self.rules.reward_base_damage_taken * damage
         if base.hp <= 0:
             base.hp = 0.0
@@ -683,7 +688,7 @@ class Game:
                 self.winner = -1  # time is up: a draw
             if self.winner is not None:
                 for tank in self.tanks:
-                    if tank.alive or tank.respawn_wait:  # a tank still in the game: live, or waiting to return
+                    if tank.in_game:
                         if self.winner == -1:
                             rewards[tank.index] += rules.reward_draw
                         else:
